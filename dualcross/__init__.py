@@ -1,0 +1,1 @@
+"""dualcross: a reproducibility pipeline for DualCross (Man, Gui, Wang, IROS 2023)."""

@@ -1,0 +1,373 @@
+"""Strict, typed loading of ``params.yaml``: the only place hyperparameters live.
+
+The file is parsed into frozen dataclasses. Unknown keys (DVC's ``-S`` silently adds a misspelt
+one), missing keys and wrong types are all reported, each on its own line naming the dotted key.
+
+Profiles: ``profile`` names one entry of ``profiles``; that entry holds overrides (same key layout
+as the top level) deep-merged onto the top-level sections before validation. An override may only
+name keys that exist at the top level.
+
+``python -m dualcross.config params.yaml`` validates a file without running anything.
+"""
+from __future__ import annotations
+
+import dataclasses
+import sys
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+
+
+class ConfigError(ValueError):
+    """One or more problems in a params file; ``problems`` has one line per problem."""
+
+    def __init__(self, problems: list[str], source: str = "params"):
+        self.problems = problems
+        super().__init__(f"{source}: invalid parameters:\n  " + "\n  ".join(problems))
+
+
+# --------------------------------------------------------------------------------------------
+# Sections
+# --------------------------------------------------------------------------------------------
+
+DATASETS = ("nuscenes", "lyft")
+NUSCENES_LOCATIONS = ("boston-seaport", "singapore-onenorth", "singapore-queenstown",
+                      "singapore-hollandvillage")
+
+
+@dataclass(frozen=True)
+class SceneGroup:
+    """A number of synthetic scenes sharing their domain factors."""
+
+    dataset: Literal["nuscenes", "lyft"]
+    location: str
+    night: bool
+    rain: bool
+    count: int
+
+    def validate(self, key: str) -> list[str]:
+        problems = []
+        if self.count < 0:
+            problems.append(f"{key}.count: must be >= 0, got {self.count}")
+        if self.dataset == "nuscenes" and self.location not in NUSCENES_LOCATIONS:
+            problems.append(f"{key}.location: a nuScenes location is one of {list(NUSCENES_LOCATIONS)}, "
+                            f"got {self.location!r}")
+        if self.dataset == "lyft" and (self.night or self.rain):
+            problems.append(f"{key}: the Lyft-like dataset has only day/dry scenes (no description "
+                            f"keywords), got night={self.night} rain={self.rain}")
+        return problems
+
+
+@dataclass(frozen=True)
+class Severity:
+    """A domain factor's strength: 0 switches its effects off, 1 is the calibrated default."""
+
+    severity: float
+
+    def validate(self, key: str) -> list[str]:
+        return [] if self.severity >= 0 else [f"{key}.severity: must be >= 0, got {self.severity}"]
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    """The synthetic multi-domain world (stage ``world``)."""
+
+    seed: int
+    scenes: list[SceneGroup]
+    samples_per_scene: int
+    sweeps_per_keyframe: int        # LiDAR sweeps (20 Hz) written before each key frame
+    image_scale: float              # render size relative to the native sensor (1600x900, 1920x1080)
+    lidar_azimuth_step_deg: float
+    map_size_m: float
+    illumination: Severity          # night
+    weather: Severity               # rain
+    city: Severity                  # Boston-like vs Singapore-like style distance
+    rig: Severity                   # nuScenes-like vs Lyft-like sensor rig distance
+
+    def validate(self, key: str) -> list[str]:
+        problems = []
+        for i, group in enumerate(self.scenes):
+            problems += group.validate(f"{key}.scenes[{i}]")
+        for name in ("samples_per_scene", "sweeps_per_keyframe"):
+            if getattr(self, name) < (1 if name == "samples_per_scene" else 0):
+                problems.append(f"{key}.{name}: must be positive, got {getattr(self, name)}")
+        if not 0.02 <= self.image_scale <= 1.0:
+            problems.append(f"{key}.image_scale: expected a value in [0.02, 1], got {self.image_scale}")
+        if not 0.05 <= self.lidar_azimuth_step_deg <= 5.0:
+            problems.append(f"{key}.lidar_azimuth_step_deg: expected [0.05, 5], got {self.lidar_azimuth_step_deg}")
+        if self.map_size_m < 200:
+            problems.append(f"{key}.map_size_m: must be >= 200 m, got {self.map_size_m}")
+        return problems
+
+
+@dataclass(frozen=True)
+class SourceConfig:
+    """Where the data comes from: the synthetic world or a real dataset on disk."""
+
+    dataset: Literal["synthetic", "nuscenes", "lyft"]
+    nuscenes_root: str              # real nuScenes dataroot ('' when unused)
+    nuscenes_version: str           # e.g. v1.0-trainval
+    lyft_root: str                  # real Lyft data_path ('' when unused)
+    lyft_json: str                  # real Lyft json_path, relative to lyft_root
+
+
+@dataclass(frozen=True)
+class SplitConfig:
+    hold_out_source_val: bool       # True: source_val scenes are not trained on (the paper trains on all)
+
+
+@dataclass(frozen=True)
+class GridConfig:
+    """BEV grid, depth bins and feature stride, shared by labels, depth GT and the model."""
+
+    xbound: tuple[float, float, float]
+    ybound: tuple[float, float, float]
+    zbound: tuple[float, float, float]
+    dbound: tuple[float, float, float]
+    stride: int
+
+    def validate(self, key: str) -> list[str]:
+        problems = []
+        for name in ("xbound", "ybound", "zbound", "dbound"):
+            lo, hi, step = getattr(self, name)
+            if not (hi > lo and step > 0):
+                problems.append(f"{key}.{name}: expected [lower, upper, step] with upper > lower and step > 0")
+            elif abs((hi - lo) / step - round((hi - lo) / step)) > 1e-6:
+                problems.append(f"{key}.{name}: (upper - lower) must be a multiple of step")
+        if self.stride not in (4, 8, 16):
+            problems.append(f"{key}.stride: expected 4, 8 or 16, got {self.stride}")
+        return problems
+
+
+@dataclass(frozen=True)
+class LabelConfig:
+    classes: list[Literal["vehicle", "road", "lane"]]
+    road_layers: list[Literal["road_segment", "lane", "drivable_area"]]
+    lane_layers: list[Literal["road_divider", "lane_divider"]]
+
+
+@dataclass(frozen=True)
+class DepthGTConfig:
+    nsweeps: int
+    min_distance: float             # LiDAR points closer than this (m, sensor frame xy) are removed
+
+    def validate(self, key: str) -> list[str]:
+        return [] if 1 <= self.nsweeps <= 10 else [f"{key}.nsweeps: expected 1..10, got {self.nsweeps}"]
+
+
+@dataclass(frozen=True)
+class AugmentConfig:
+    """Image augmentation. Scales are relative to the *fit* scale max(H_out/H, W_out/W), so 1.0 is
+    the validation scale on any camera (LSS's nuScenes (0.193, 0.225) is (0.877, 1.023) here)."""
+
+    resize_lim: tuple[float, float]
+    bot_pct_lim: tuple[float, float]
+    rot_lim_deg: float
+    flip: bool
+    color_jitter: tuple[float, float, float, float]   # brightness, contrast, saturation, hue
+    ncams_train: int
+
+
+@dataclass(frozen=True)
+class DataConfig:
+    final_dim: tuple[int, int]      # network input (H, W)
+    augment: AugmentConfig
+    depth_distribution: Literal["count", "majority", "random", "softmax", "uniform"]
+    fov_match: bool                 # scale target images to the source field of view
+
+
+@dataclass(frozen=True)
+class Params:
+    profile: str
+    seed: int
+    lambda_T: float
+    lambda_dp: float
+    lambda_D1: float
+    lambda_D2: float
+    shifts: list[str]
+    source: SourceConfig
+    world: WorldConfig
+    split: SplitConfig
+    grid: GridConfig
+    labels: LabelConfig
+    depth_gt: DepthGTConfig
+    data: DataConfig
+    profiles: dict[str, dict]
+
+    def validate(self, key: str) -> list[str]:
+        problems = []
+        for name in ("lambda_T", "lambda_dp", "lambda_D1", "lambda_D2"):
+            if getattr(self, name) < 0:
+                problems.append(f"{name}: a loss weight must be >= 0, got {getattr(self, name)}")
+        from dualcross.data.splits import SHIFTS  # local: config must not import torch-heavy modules
+        for i, shift in enumerate(self.shifts):
+            if shift not in SHIFTS:
+                problems.append(f"shifts[{i}]: unknown shift {shift!r}; known: {sorted(SHIFTS)}")
+        return problems
+
+
+# --------------------------------------------------------------------------------------------
+# The strict loader
+# --------------------------------------------------------------------------------------------
+
+def _type_name(tp) -> str:
+    return getattr(tp, "__name__", None) or str(tp).replace("typing.", "")
+
+
+def _convert(value: Any, tp, key: str, problems: list[str]) -> Any:
+    """Check ``value`` against type ``tp``; return the converted value (or None on a problem)."""
+    origin = typing.get_origin(tp)
+    args = typing.get_args(tp)
+    if dataclasses.is_dataclass(tp):
+        return _build(tp, value, key, problems)
+    if origin is Literal:
+        if value not in args:
+            problems.append(f"{key}: expected one of {list(args)}, got {value!r}")
+            return None
+        return value
+    if origin in (list, tuple):
+        if not isinstance(value, (list, tuple)):
+            problems.append(f"{key}: expected a list, got {type(value).__name__} {value!r}")
+            return None
+        if origin is tuple and args and args[-1] is not Ellipsis:
+            if len(value) != len(args):
+                problems.append(f"{key}: expected {len(args)} values, got {len(value)}")
+                return None
+            return tuple(_convert(v, a, f"{key}[{i}]", problems) for i, (v, a) in enumerate(zip(value, args)))
+        item = args[0] if args else Any
+        out = [_convert(v, item, f"{key}[{i}]", problems) for i, v in enumerate(value)]
+        return tuple(out) if origin is tuple else out
+    if origin is dict:
+        if not isinstance(value, dict):
+            problems.append(f"{key}: expected a mapping, got {type(value).__name__}")
+            return None
+        return dict(value)
+    if origin in (typing.Union, types.UnionType):
+        for a in args:
+            sub: list[str] = []
+            out = _convert(value, a, key, sub)
+            if not sub:
+                return out
+        problems.append(f"{key}: expected {' or '.join(_type_name(a) for a in args)}, got {value!r}")
+        return None
+    if tp is Any:
+        return value
+    if tp is bool:
+        if not isinstance(value, bool):
+            problems.append(f"{key}: expected true/false, got {value!r}")
+            return None
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            problems.append(f"{key}: expected an integer, got {value!r}")
+            return None
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            problems.append(f"{key}: expected a number, got {value!r}")
+            return None
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            problems.append(f"{key}: expected a string, got {value!r}")
+            return None
+        return value
+    raise TypeError(f"unsupported config type {tp} at {key}")
+
+
+def _build(cls, raw: Any, key: str, problems: list[str]):
+    where = key or "top level"
+    if not isinstance(raw, dict):
+        problems.append(f"{where}: expected a mapping, got {type(raw).__name__}")
+        return None
+    hints = typing.get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls)]
+    prefix = f"{key}." if key else ""
+    for extra in sorted(set(raw) - set(names)):
+        problems.append(f"{prefix}{extra}: unknown key (known: {', '.join(names)})")
+    values = {}
+    ok = True
+    for name in names:
+        if name not in raw:
+            problems.append(f"{prefix}{name}: missing key")
+            ok = False
+            continue
+        before = len(problems)
+        values[name] = _convert(raw[name], hints[name], f"{prefix}{name}", problems)
+        ok = ok and len(problems) == before
+    if not ok or set(raw) - set(names):
+        return None
+    obj = cls(**values)
+    if hasattr(obj, "validate"):
+        problems.extend(obj.validate(key))
+    return obj
+
+
+def _merge(base: dict, override: dict, key: str, problems: list[str]) -> dict:
+    out = dict(base)
+    for name, value in override.items():
+        sub = f"{key}.{name}" if key else name
+        if name not in base:
+            problems.append(f"{sub}: the profile overrides a key that does not exist at the top level")
+        elif isinstance(value, dict) and isinstance(base[name], dict):
+            out[name] = _merge(base[name], value, sub, problems)
+        else:
+            out[name] = value
+    return out
+
+
+def resolve(raw: dict, source: str = "params") -> Params:
+    """Apply the chosen profile to a raw params mapping and validate it into ``Params``."""
+    problems: list[str] = []
+    if not isinstance(raw, dict):
+        raise ConfigError(["top level: expected a mapping"], source)
+    profiles = raw.get("profiles", {})
+    profile = raw.get("profile")
+    if not isinstance(profiles, dict):
+        raise ConfigError(["profiles: expected a mapping of profile name -> overrides"], source)
+    if profile not in profiles:
+        raise ConfigError([f"profile: {profile!r} is not one of the profiles {sorted(profiles)}"], source)
+    overrides = profiles[profile] or {}
+    if not isinstance(overrides, dict):
+        raise ConfigError([f"profiles.{profile}: expected a mapping of overrides"], source)
+    merged = _merge({k: v for k, v in raw.items() if k != "profiles"}, overrides,
+                    "", [])  # re-checked below with a profile-qualified key
+    _merge({k: v for k, v in raw.items() if k != "profiles"}, overrides, f"profiles.{profile}", problems)
+    merged["profiles"] = profiles
+    params = _build(Params, merged, "", problems)
+    if problems:
+        raise ConfigError(problems, source)
+    return params
+
+
+def load(path: str | Path) -> Params:
+    """Load and validate a params file; raises ConfigError naming every bad key."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError([f"{path}: no such params file"], str(path))
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as err:
+        raise ConfigError([f"{path}: not valid YAML: {err}"], str(path)) from err
+    return resolve(raw, str(path))
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    path = argv[0] if argv else "params.yaml"
+    try:
+        params = load(path)
+    except ConfigError as err:
+        for problem in err.problems:
+            print(problem, file=sys.stderr)
+        return 1
+    print(f"{path}: valid (profile {params.profile})")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

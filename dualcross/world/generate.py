@@ -1,0 +1,204 @@
+"""Generate the synthetic multi-domain world: maps, scenes, files and tables, from one seed.
+
+Layout written under ``out``::
+
+    nuscenes/                      a nuScenes dataroot: NuScenes(version=VERSION, dataroot=...)
+        v1.0-synthetic/*.json      the 13 tables
+        samples/, sweeps/          JPEG images and .pcd.bin LiDAR (float32 x, y, z, intensity, ring)
+        maps/expansion/<loc>.json  map expansion v1.3;  maps/<hash>.png  semantic prior
+    lyft/                          a Lyft data_path: LyftDataset(data_path=..., json_path=.../data)
+        data/*.json, images/, lidar/, maps/map_raster_palo_alto.png
+    world.json                     what was generated (counts, timing), for the record
+"""
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import cv2
+import numpy as np
+from shapely.geometry import box as shapely_box
+from tqdm import tqdm
+
+from dualcross.config import WorldConfig
+from dualcross.world.frames import SceneJob, render_scene
+from dualcross.world.map_format import (LaneRecord, MapGeometry, RoadSegmentRecord, map_png_name,
+                                        write_map_expansion, write_map_png)
+from dualcross.world.rigs import make_rig
+from dualcross.world.roads import RoadNetwork, build_network
+from dualcross.world.scene import build_scene
+from dualcross.world.scenery import Scenery, place_scenery, rasterize_ground
+from dualcross.world.styles import LYFT_CITY, city_style
+from dualcross.world.tables import TableBuilder, token
+
+NUSCENES_VERSION = "v1.0-synthetic"
+LYFT_LOCATION_MAP = "maps/map_raster_palo_alto.png"
+_PHRASES = ("parked cars", "peds on sidewalk", "bus stop", "cyclist", "big street", "narrow street",
+            "intersection", "construction zone", "truck", "following car", "oncoming traffic")
+
+_SCENERY: dict[str, Scenery] = {}      # filled before the worker pool forks
+
+
+def _location_seed(seed: int, location: str) -> list[int]:
+    return [seed, int(token("location", location)[:8], 16)]
+
+
+def build_location(location: str, cfg: WorldConfig) -> Scenery:
+    style = LYFT_CITY if location == "Palo Alto" else city_style(location, cfg.city.severity)
+    rng = np.random.default_rng(_location_seed(cfg.seed, location))
+    net = build_network(location, cfg.map_size_m, style, rng)
+    ground = rasterize_ground(net)
+    return place_scenery(net, ground, rng)
+
+
+def map_geometry(net: RoadNetwork) -> MapGeometry:
+    """The road network as map-expansion geometry, clipped to the canvas."""
+    canvas = shapely_box(0.01, 0.01, net.size - 0.01, net.size - 0.01)
+
+    def clip(geoms):
+        out = []
+        for g in geoms:
+            c = g.intersection(canvas)
+            for part in getattr(c, "geoms", [c]):
+                if not part.is_empty and part.is_valid and (part.area > 0.5 or part.length > 0.5) \
+                        and part.geom_type in ("Polygon", "LineString"):
+                    out.append(part)
+        return out
+
+    lanes = []
+    for lane in net.lanes:
+        poly = lane.polygon.intersection(canvas)
+        line = lane.centreline.intersection(canvas)
+        if poly.geom_type != "Polygon" or line.geom_type != "LineString" or line.length < 1.0:
+            continue
+        side = [d.intersection(canvas) if d is not None else None for d in (lane.left_divider, lane.right_divider)]
+        side = [d if d is not None and d.geom_type == "LineString" and d.length > 0.5 else None for d in side]
+        lanes.append(LaneRecord(polygon=poly, centreline=line, left_divider=side[0], right_divider=side[1]))
+    segments = [RoadSegmentRecord(p, False) for p in clip([s.polygon for s in net.segments])]
+    segments += [RoadSegmentRecord(p, True) for p in clip(net.intersections)]
+    return MapGeometry(location=net.location, canvas_edge=(net.size, net.size),
+                       drivable_area=clip([net.drivable]), road_segment=segments,
+                       road_block=clip([s.polygon for s in net.segments]), lane=lanes,
+                       ped_crossing=clip(net.crossings), walkway=clip(net.walkways),
+                       road_divider=clip(net.road_dividers), lane_divider=clip(net.lane_dividers))
+
+
+def _write_lyft_raster(net: RoadNetwork, path: Path, res: float = 0.1):
+    """Drivable area at 0.1 m/px, row 0 north (MapMask's convention: row = H - y / res)."""
+    n = int(round(net.size / res))
+    mask = np.zeros((n, n), np.uint8)
+    for poly in getattr(net.drivable, "geoms", [net.drivable]):
+        rings = [poly.exterior, *poly.interiors]
+        pts = [np.round(np.stack([np.asarray(r.coords)[:, 0] / res, n - np.asarray(r.coords)[:, 1] / res], 1))
+               .astype(np.int32) for r in rings]
+        cv2.fillPoly(mask, pts, 255)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(path), mask)
+
+
+def _describe(rng: np.random.Generator, night: bool, rain: bool, stopped: bool) -> str:
+    words = []
+    if night:
+        words.append("Night")
+    if rain:
+        words.append("Rain" if not words else "rain")
+    if stopped:
+        words.append("wait at intersection")
+    words += list(rng.choice(_PHRASES, size=2, replace=False))
+    text = ", ".join(words)
+    return text[0].upper() + text[1:]
+
+
+def plan_jobs(cfg: WorldConfig) -> list[SceneJob]:
+    jobs = []
+    counters = {"nuscenes": 0, "lyft": 0}
+    for group in cfg.scenes:
+        for _ in range(group.count):
+            i = len(jobs)
+            n = counters[group.dataset]
+            counters[group.dataset] += 1
+            night = float(group.night) * cfg.illumination.severity
+            rain = float(group.rain) * cfg.weather.severity
+            t0 = 1_530_000_000_000_000 + i * 100_000_000
+            if group.dataset == "nuscenes":
+                vehicle = "n008" if group.location.startswith("boston") else "n015"
+                log = f"{vehicle}-2018-08-{1 + n % 28:02d}-{10 + n % 12:02d}-{n % 60:02d}-00"
+                name = f"scene-{n + 1:04d}"
+            else:
+                vehicle = f"host-a{101 + n % 30}"
+                log = f"{vehicle}-{n:04d}"
+                name = f"{vehicle}-lidar0-{t0 * 1000}-{(t0 + 20_000_000) * 1000}"
+            jobs.append(SceneJob(index=i, dataset=group.dataset, name=name, description="",
+                                 location=group.location, night=night, rain=rain, seed=cfg.seed,
+                                 t0_us=t0, log_name=log, vehicle=vehicle))
+    return jobs
+
+
+def _run_job(args):
+    job, cfg, root = args
+    scenery = _SCENERY[job.location]
+    rng = np.random.default_rng([cfg.seed, job.index, 0])
+    duration = (cfg.samples_per_scene - 1) * 0.5 + 0.6
+    scene = build_scene(scenery.network, duration, rng)
+    rig = make_rig(job.dataset, cfg.image_scale, cfg.lidar_azimuth_step_deg, cfg.rig.severity)
+    desc = _describe(rng, job.night > 0, job.rain > 0, scene.ego.speed == 0) if job.dataset == "nuscenes" else ""
+    job = SceneJob(**{**asdict(job), "description": desc})
+    tables = TableBuilder(job.dataset, "world")
+    out = render_scene(job, scene, scenery, rig, cfg.samples_per_scene, cfg.sweeps_per_keyframe,
+                       Path(root) / job.dataset, tables)
+    out["job"] = job
+    out["sensors"] = tables.tables["sensor"]
+    return out
+
+
+def generate(cfg: WorldConfig, out: Path, workers: int = 2) -> dict:
+    """Generate the world into ``out`` (see the module docstring); returns a summary dict."""
+    start = time.time()
+    out = Path(out)
+    jobs = plan_jobs(cfg)
+    locations = sorted({j.location for j in jobs})
+    for loc in tqdm(locations, desc="world: maps", unit="map"):
+        _SCENERY[loc] = build_location(loc, cfg)
+    builders = {ds: TableBuilder(ds, "world") for ds in ("nuscenes", "lyft")}
+    results = []
+    ctx = mp.get_context("fork")
+    with ctx.Pool(max(1, workers)) as pool:
+        it = pool.imap(_run_job, [(j, cfg, str(out)) for j in jobs])
+        for res in tqdm(it, total=len(jobs), desc="world: scenes", unit="scene"):
+            results.append(res)
+    for res in results:
+        b = builders[res["job"].dataset]
+        for s in res["sensors"]:
+            b.sensor(s["channel"], s["modality"])
+        b.extend(res["records"])
+    summary = {"scenes": len(jobs), "samples": len(jobs) * cfg.samples_per_scene, "seconds": 0.0,
+               "datasets": {}}
+    for ds, b in builders.items():
+        if not b.tables["scene"]:
+            continue
+        root = out / ds
+        logs_by_loc: dict[str, list[str]] = {}
+        for log in b.tables["log"]:
+            logs_by_loc.setdefault(log["location"], []).append(log["token"])
+        for loc, logs in logs_by_loc.items():
+            net = _SCENERY[loc].network
+            if ds == "nuscenes":
+                write_map_expansion(map_geometry(net), root)
+                filename = map_png_name(loc)
+                write_map_png(map_geometry(net), root)
+            else:
+                filename = LYFT_LOCATION_MAP
+                _write_lyft_raster(net, root / filename)
+            b.tables["map"].append({"token": token(ds, "map", loc), "log_tokens": logs,
+                                    "category": "semantic_prior", "filename": filename})
+        b.write(root / (NUSCENES_VERSION if ds == "nuscenes" else "data"))
+        summary["datasets"][ds] = {"scenes": len(b.tables["scene"]), "samples": len(b.tables["sample"])}
+    brightness = [v for r in results for v in r["stats"]["brightness"]]
+    summary["seconds"] = round(time.time() - start, 1)
+    summary["samples_per_second"] = round(summary["samples"] / max(summary["seconds"], 1e-6), 3)
+    summary["mean_brightness"] = float(np.mean(brightness)) if brightness else 0.0
+    (out / "world.json").write_text(json.dumps(summary, indent=2))
+    return summary

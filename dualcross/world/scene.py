@@ -1,0 +1,145 @@
+"""One synthetic scene: the ego drive and the traffic around it, as functions of time.
+
+Every dynamic object follows a directed polyline (a lane centreline, a parking line or a walkway
+path) at constant speed, stopping at the polyline's end (traffic queuing at an intersection).
+Time is in seconds from the scene start.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from shapely.geometry import LineString, Point
+
+from dualcross.world.raycast import PEDESTRIAN, VEHICLE, Boxes
+from dualcross.world.roads import RoadNetwork
+from dualcross.world.styles import VEHICLE_SIZES, CityStyle
+
+PEDESTRIAN_CATEGORY = "human.pedestrian.adult"
+
+
+@dataclass
+class Mover:
+    path: LineString
+    s0: float
+    speed: float
+    size: tuple[float, float, float]      # length, width, height
+    category: str
+    rgb: tuple[float, float, float]
+    parked: bool
+
+    def pose(self, t: float) -> tuple[np.ndarray, float]:
+        """(x, y) centre and heading (rad) at time t."""
+        s = float(np.clip(self.s0 + self.speed * t, 0.0, self.path.length - 0.05))
+        p = self.path.interpolate(s)
+        q = self.path.interpolate(min(s + 0.5, self.path.length))
+        p0 = self.path.interpolate(max(s - 0.5, 0.0))
+        return np.array([p.x, p.y]), float(np.arctan2(q.y - p0.y, q.x - p0.x))
+
+    def moving(self, t: float) -> bool:
+        return self.speed > 0 and self.s0 + self.speed * t < self.path.length - 0.05
+
+
+@dataclass
+class Scene:
+    ego: Mover
+    movers: list[Mover]
+    duration: float
+
+    def ego_pose(self, t: float) -> tuple[np.ndarray, float]:
+        return self.ego.pose(t)
+
+    def boxes(self, t: float) -> Boxes:
+        """The dynamic objects at time t (ident = index into ``movers``)."""
+        n = len(self.movers)
+        centre = np.zeros((n, 3), np.float32)
+        size = np.zeros((n, 3), np.float32)
+        yaw = np.zeros(n, np.float32)
+        kind = np.zeros(n, np.int16)
+        for i, m in enumerate(self.movers):
+            xy, heading = m.pose(t)
+            centre[i] = (xy[0], xy[1], m.size[2] / 2)
+            size[i] = m.size
+            yaw[i] = heading
+            kind[i] = PEDESTRIAN if m.category == PEDESTRIAN_CATEGORY else VEHICLE
+        rgb = np.asarray([m.rgb for m in self.movers], np.float32).reshape(n, 3)
+        reflect = np.where(kind == VEHICLE, 0.45, 0.2).astype(np.float32)
+        return Boxes(centre, size, yaw, kind, rgb, reflect, np.arange(n, dtype=np.int32))
+
+
+def _vehicle(rng, style: CityStyle, cars_only: bool = False):
+    names = [c for c, _ in style.vehicle_mix]
+    weights = np.array([w for _, w in style.vehicle_mix])
+    if cars_only:
+        weights = np.array([w if c == "vehicle.car" else 0.0 for c, w in style.vehicle_mix])
+    cat = names[rng.choice(len(names), p=weights / weights.sum())]
+    (l0, l1), (w0, w1), (h0, h1) = VEHICLE_SIZES[cat]
+    k = style.vehicle_scale if cat == "vehicle.car" else 1.0
+    size = (rng.uniform(l0, l1) * k, rng.uniform(w0, w1) * k, rng.uniform(h0, h1) * k)
+    rgb = np.asarray(style.vehicle_rgbs[rng.integers(len(style.vehicle_rgbs))])
+    return cat, size, tuple(np.clip(rgb * rng.uniform(0.85, 1.15), 0, 1))
+
+
+def build_scene(net: RoadNetwork, duration: float, rng: np.random.Generator, radius: float = 80.0,
+                max_tries: int = 50) -> Scene:
+    """Pick an ego drive on a lane long enough for ``duration`` and populate its surroundings."""
+    lanes = net.driving_lanes()
+    for _ in range(max_tries):
+        lane = lanes[rng.integers(len(lanes))]
+        speed = 0.0 if rng.random() < 0.12 else rng.uniform(3.0, 9.0)
+        need = speed * duration + 12.0
+        if lane.centreline.length > need + 10.0:
+            break
+    s0 = rng.uniform(5.0, lane.centreline.length - need)
+    ego = Mover(lane.centreline, s0, speed, (4.6, 1.9, 1.7), "vehicle.car", (0.9, 0.9, 0.9), False)
+    centre = Point(*ego.pose(duration / 2)[0])
+    movers: list[Mover] = []
+    style = net.style
+    for other in net.lanes:
+        line = other.centreline
+        if line.distance(centre) > radius:
+            continue
+        same = other is lane
+        lane_speed = speed if same else (0.0 if rng.random() < 0.2 else rng.uniform(2.0, 11.0))
+        s = rng.uniform(0.0, 15.0)
+        while s < line.length - 3.0:
+            cat, size, rgb = _vehicle(rng, style)
+            if same and abs(s - s0) < size[0] / 2 + 8.0 + speed * duration * (s > s0):
+                s += 10.0
+                continue
+            if Point(line.interpolate(s).coords[0]).distance(centre) < radius:
+                movers.append(Mover(line, s, lane_speed, size, cat, rgb, False))
+            s += size[0] + rng.uniform(6.0, 30.0)
+    parked_rate = 0.45 if not style.left_hand_traffic else 0.3
+    for line in net.parking:
+        if line.distance(centre) > radius:
+            continue
+        s = rng.uniform(0.0, 6.0)
+        while s < line.length - 3.0:
+            if rng.random() < parked_rate:
+                cat, size, rgb = _vehicle(rng, style, cars_only=rng.random() < 0.85)
+                if Point(line.interpolate(s).coords[0]).distance(centre) < radius:
+                    movers.append(Mover(line, s, 0.0, size, cat, rgb, True))
+                s += size[0] + rng.uniform(0.8, 3.0)
+            else:
+                s += rng.uniform(5.0, 9.0)
+    _pedestrians(movers, net, centre, rng)
+    return Scene(ego=ego, movers=movers, duration=duration)
+
+
+def _pedestrians(movers: list[Mover], net: RoadNetwork, centre: Point, rng: np.random.Generator):
+    for seg in net.segments:
+        if seg.centreline.distance(centre) > 60.0:
+            continue
+        for side in (1.0, -1.0):
+            path = seg.centreline.offset_curve(side * (seg.half_width + seg.sidewalk * 0.45))
+            if rng.random() < 0.5:
+                path = LineString(list(path.coords)[::-1])
+            for _ in range(rng.poisson(2.0)):
+                s = rng.uniform(0, path.length)
+                if Point(path.interpolate(s).coords[0]).distance(centre) > 60.0:
+                    continue
+                walking = rng.random() < 0.7
+                shirt = tuple(rng.uniform(0.1, 0.9, 3))
+                movers.append(Mover(path, s, rng.uniform(0.9, 1.6) if walking else 0.0,
+                                    (0.6, 0.6, rng.uniform(1.55, 1.9)), PEDESTRIAN_CATEGORY, shirt, not walking))
