@@ -50,11 +50,11 @@ def main(argv: list[str] | None = None) -> int:
             images, titles = [], []
             for c, cam in enumerate(rec["cameras"]):
                 img = cv2.imread(str(cache.root / cam["filename"]))[..., ::-1]
-                images.append(points_on_image(img, cache.camera_points(i, c)[::3]))
+                images.append(points_on_image(img, cache.camera_points(i, c)[::4]))
                 titles.append(cam["channel"])
-            bev = bev_picture(cache.labels(i), list(params.labels.classes), scale=1)
+            bev = bev_picture(cache.labels(i), list(params.labels.classes), scale=1, cell_m=params.grid.xbound[2])
             sheet = contact_sheet(images, titles, bev, f"{name}  scene {rec['scene']}  \"{rec['description']}\"  ({rec['location']})")
-            save_rgb(out / f"{name}.jpg", sheet)
+            save_rgb(out / "contact_sheets" / f"{name}.png", sheet)
             written.append(name)
     stats = world_statistics(open_datasets(Path(args.world)))
     stats["sheets"] = written

@@ -10,7 +10,7 @@ For every key-frame sample it stores:
   in the dataset, so the cache is exact under any resize, crop, flip or rotation.
 
 Files (folder per dataset): ``index.json``, ``labels.npz`` (bits (S, K, X, Y) + valid (S, K)),
-``points.npy`` (P, 3) float32 with ``offsets.npy`` (S, N + 1) int64 into it.
+``points.npy`` (P, 3) float16 with ``offsets.npy`` (S, N + 1) int64 into it.
 """
 from __future__ import annotations
 
@@ -75,7 +75,8 @@ def build_cache(data: DriveData, scene_names: set[str] | None, out: Path, grid: 
         records.append(SampleRecord(tok, scene.name, scene.description, scene.location, [
             {"channel": c.channel, "filename": c.filename, "intrinsic": c.intrinsic.tolist(),
              "ego_T_cam": c.ego_T_cam.tolist(), "width": c.width, "height": c.height} for c in cams]))
-    points = np.concatenate(chunks) if chunks else np.zeros((0, 3), np.float32)
+    # float16 halves the cache: u, v keep 1/4 px up to 1024 px and depth 3 cm up to 64 m
+    points = np.concatenate(chunks).astype(np.float16) if chunks else np.zeros((0, 3), np.float16)
     np.save(out / "points.npy", points)
     np.save(out / "offsets.npy", np.asarray(offsets, np.int64).reshape(len(records), -1))
     shape = (len(labels.classes),) + tuple(int(round((b[1] - b[0]) / b[2])) for b in (grid.xbound, grid.ybound))
@@ -112,7 +113,7 @@ class Cache:
         return np.unpackbits(self._bits[i], axis=-1, count=y).reshape(k, x, y)
 
     def camera_points(self, i: int, cam: int) -> np.ndarray:
-        return np.asarray(self.points[self.offsets[i, cam]:self.offsets[i, cam + 1]])
+        return np.asarray(self.points[self.offsets[i, cam]:self.offsets[i, cam + 1]], dtype=np.float32)
 
     def scene_samples(self, scenes: set[str]) -> list[int]:
         return [i for i, s in enumerate(self.samples) if s["scene"] in scenes]

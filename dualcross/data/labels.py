@@ -11,32 +11,24 @@ Classes (reference-code.md 1.5):
 The map is queried with the devkit's patch API (``NuScenesMapExplorer.get_map_geom``: records in
 the patch, rotated into the ego frame); we rasterize the returned shapes ourselves because the
 devkit's ``get_map_mask`` fails on curved dividers under shapely 2 (MultiLineString) and on patch
-edges that coincide with polygon edges. A cell is set when its centre is inside a shape, with the
+edges that coincide with polygon edges. A cell is set when its centre is inside a shape
+(``shapely.contains_xy``; cv2.fillPoly also sets boundary cells, inflating boxes), with the
 cell convention of dualcross.geometry (``[ix, iy]``, floor cells), so labels and the splat agree.
 """
 from __future__ import annotations
 
-import cv2
 import numpy as np
 
 from dualcross.config import GridConfig, LabelConfig
 from dualcross.data.devkit import DriveData
+import shapely
 from shapely import affinity
+from shapely.geometry import Polygon
 
 from dualcross.geometry import BevGrid
 
-_SHIFT = 4                        # cv2 sub-pixel bits
-
-
 def _grid(grid: GridConfig) -> BevGrid:
     return BevGrid(grid.xbound, grid.ybound, grid.zbound)
-
-
-def _to_px(xy: np.ndarray, grid: BevGrid) -> np.ndarray:
-    """Ego (x, y) (N, 2) -> cv2 points (col = iy, row = ix) at cell centres, fixed point."""
-    col = (xy[:, 1] - grid.ybound[0]) / grid.ybound[2] - 0.5
-    row = (xy[:, 0] - grid.xbound[0]) / grid.xbound[2] - 0.5
-    return np.round(np.stack([col, row], 1) * (1 << _SHIFT)).astype(np.int32)
 
 
 def _polygons(geoms) -> list:
@@ -61,17 +53,32 @@ def _lines(geoms) -> list:
     return out
 
 
+def _centres(grid: BevGrid) -> tuple[np.ndarray, np.ndarray]:
+    nx, ny, _ = grid.shape
+    xs = grid.xbound[0] + (np.arange(nx) + 0.5) * grid.xbound[2]
+    ys = grid.ybound[0] + (np.arange(ny) + 0.5) * grid.ybound[2]
+    return xs, ys
+
+
 def fill_polygons(mask: np.ndarray, polygons, grid: BevGrid):
-    """Fill shapely polygons (ego frame) into mask (X, Y); holes stay empty (even-odd rule)."""
+    """Set the cells of mask (X, Y) whose centre lies inside a polygon (ego frame); holes stay empty."""
+    xs, ys = _centres(grid)
     for poly in polygons:
-        rings = [np.asarray(poly.exterior.coords)[:, :2]] + [np.asarray(r.coords)[:, :2] for r in poly.interiors]
-        cv2.fillPoly(mask, [_to_px(r, grid) for r in rings], 1, shift=_SHIFT)
+        if poly.is_empty:
+            continue
+        x0, y0, x1, y1 = poly.bounds
+        i = np.nonzero((xs > x0) & (xs < x1))[0]
+        j = np.nonzero((ys > y0) & (ys < y1))[0]
+        if not len(i) or not len(j):
+            continue
+        gx, gy = np.meshgrid(xs[i], ys[j], indexing="ij")
+        inside = shapely.contains_xy(poly, gx, gy)
+        mask[np.ix_(i, j)] |= inside.astype(mask.dtype)
 
 
 def draw_lines(mask: np.ndarray, lines, grid: BevGrid, width_m: float = 1.0):
-    thick = max(1, int(round(width_m / grid.xbound[2])))
-    for line in lines:
-        cv2.polylines(mask, [_to_px(np.asarray(line.coords)[:, :2], grid)], False, 1, thick, shift=_SHIFT)
+    """Set the cells within width_m / 2 of a line (a strip width_m wide at any cell size)."""
+    fill_polygons(mask, [line.buffer(width_m / 2, cap_style="flat") for line in lines], grid)
 
 
 def map_layers_ego(data: DriveData, sample_token: str, grid: BevGrid, layers: list[str]) -> dict:
@@ -101,8 +108,7 @@ def bev_labels(data: DriveData, sample_token: str, grid_cfg: GridConfig, cfg: La
     for k, name in enumerate(cfg.classes):
         mask = np.zeros((nx, ny), np.uint8)
         if name == "vehicle":
-            for corners in data.vehicle_footprints(sample_token):
-                cv2.fillPoly(mask, [_to_px(corners, grid)], 1, shift=_SHIFT)
+            fill_polygons(mask, [Polygon(c) for c in data.vehicle_footprints(sample_token)], grid)
             valid[k] = True
         elif geoms is not None:
             if name == "road":

@@ -29,7 +29,7 @@ from dualcross.world.map_format import (LaneRecord, MapGeometry, RoadSegmentReco
                                         write_map_expansion, write_map_png)
 from dualcross.world.rigs import make_rig
 from dualcross.world.roads import RoadNetwork, build_network
-from dualcross.world.scene import build_scene
+from dualcross.world.scene import Scene, build_scene
 from dualcross.world.scenery import Scenery, place_scenery, rasterize_ground
 from dualcross.world.styles import LYFT_CITY, city_style
 from dualcross.world.tables import TableBuilder, token
@@ -137,12 +137,17 @@ def plan_jobs(cfg: WorldConfig) -> list[SceneJob]:
     return jobs
 
 
+def scene_of(job: SceneJob, cfg: WorldConfig, scenery: Scenery) -> tuple[Scene, np.random.Generator]:
+    """The dynamic scene of a job (deterministic from the world seed and the job index)."""
+    rng = np.random.default_rng([cfg.seed, job.index, 0])
+    duration = (cfg.samples_per_scene - 1) * 0.5 + 0.6
+    return build_scene(scenery.network, duration, rng), rng
+
+
 def _run_job(args):
     job, cfg, root = args
     scenery = _SCENERY[job.location]
-    rng = np.random.default_rng([cfg.seed, job.index, 0])
-    duration = (cfg.samples_per_scene - 1) * 0.5 + 0.6
-    scene = build_scene(scenery.network, duration, rng)
+    scene, rng = scene_of(job, cfg, scenery)
     rig = make_rig(job.dataset, cfg.image_scale, cfg.lidar_azimuth_step_deg, cfg.rig.severity)
     desc = _describe(rng, job.night > 0, job.rain > 0, scene.ego.speed == 0) if job.dataset == "nuscenes" else ""
     job = SceneJob(**{**asdict(job), "description": desc})

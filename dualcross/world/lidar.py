@@ -43,9 +43,8 @@ def sweep(spec: LidarSpec, global_T_lidar: np.ndarray, boxes: Boxes, ground: np.
     out = [np.concatenate([pts[keep], intensity[keep, None], ring[keep, None]], 1)]
     if rain > 0:
         # droplet returns: a few percent of all beams report something within a few metres
-        near = rng.random(len(dirs_s)) < 0.045 * rain
-        r = rng.exponential(2.5, near.sum()) + 0.4
-        r = np.minimum(r, 9.0)
+        near = rng.random(len(dirs_s)) < 0.06 * rain
+        r = np.minimum(rng.exponential(1.5, near.sum()) + 0.4, 9.0)
         out.append(np.concatenate([dirs_s[near] * r[:, None], rng.uniform(0, 8, (near.sum(), 1)),
                                    ring[near, None]], 1))
     counts = np.bincount(hits.box[keep & on_box], minlength=len(boxes)) if len(boxes) else np.zeros(0, np.int64)

@@ -1,0 +1,40 @@
+"""Shared fixtures. The tiny world is generated once per session (smoke profile, ~15 s)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def smoke_params(tmp: Path, **overrides) -> Path:
+    """A copy of params.yaml with the smoke profile (and top-level overrides) under tmp."""
+    raw = yaml.safe_load((REPO / "params.yaml").read_text())
+    raw["profile"] = "smoke"
+    raw.update(overrides)
+    path = tmp / "params.yaml"
+    path.write_text(yaml.safe_dump(raw, sort_keys=False))
+    return path
+
+
+@dataclass
+class SmokeWorld:
+    params: Path
+    world: Path
+    splits: Path
+    cache: Path
+
+
+@pytest.fixture(scope="session")
+def smoke_world(tmp_path_factory) -> SmokeWorld:
+    from stages import depth_gt, split, world
+    tmp = tmp_path_factory.mktemp("smoke")
+    params = smoke_params(tmp)
+    w, s, c = tmp / "world", tmp / "splits", tmp / "cache"
+    assert world.main(["--params", str(params), "--out", str(w)]) == 0
+    assert split.main(["--params", str(params), "--world", str(w), "--out", str(s)]) == 0
+    assert depth_gt.main(["--params", str(params), "--world", str(w), "--splits", str(s), "--out", str(c)]) == 0
+    return SmokeWorld(params, w, s, c)

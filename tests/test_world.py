@@ -1,0 +1,145 @@
+"""The synthetic world read back through the real devkits."""
+import json
+import warnings
+
+import numpy as np
+import pytest
+
+from dualcross.config import load
+from dualcross.geometry import transform_matrix
+from dualcross.world import generate as gen
+from dualcross.world.raycast import Boxes, cast
+from dualcross.world.tables import TABLES, token
+
+
+@pytest.fixture(scope="module")
+def nusc(smoke_world):
+    from nuscenes.nuscenes import NuScenes
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DeprecationWarning)
+        return NuScenes(gen.NUSCENES_VERSION, str(smoke_world.world / "nuscenes"), verbose=False)
+
+
+def test_tables_and_files(smoke_world, nusc):
+    root = smoke_world.world / "nuscenes"
+    for name in TABLES:
+        assert (root / gen.NUSCENES_VERSION / f"{name}.json").is_file()
+    assert {s["channel"] for s in nusc.sensor} == {"LIDAR_TOP", "CAM_FRONT", "CAM_FRONT_LEFT", "CAM_FRONT_RIGHT",
+                                                   "CAM_BACK", "CAM_BACK_LEFT", "CAM_BACK_RIGHT"}
+    for sd in nusc.sample_data:
+        assert (root / sd["filename"]).is_file()
+        if sd["next"]:
+            nxt = nusc.get("sample_data", sd["next"])
+            assert nxt["prev"] == sd["token"] and nxt["timestamp"] > sd["timestamp"]
+    lidar = [sd for sd in nusc.sample_data if sd["filename"].endswith(".pcd.bin")]
+    assert any(not sd["is_key_frame"] for sd in lidar) and any(sd["is_key_frame"] for sd in lidar)
+    pts = np.fromfile(root / lidar[0]["filename"], dtype=np.float32).reshape(-1, 5)
+    assert len(pts) > 100 and set(np.unique(pts[:, 4])) <= set(range(64))
+    for cs in nusc.calibrated_sensor:
+        assert abs(np.linalg.norm(cs["rotation"]) - 1) < 1e-6
+    cats = {nusc.get("category", i["category_token"])["name"] for i in nusc.instance}
+    assert any(c.startswith("vehicle.") for c in cats)
+    assert all(a["visibility_token"] in {"1", "2", "3", "4"} for a in nusc.sample_annotation)
+
+
+def test_descriptions_and_locations(nusc):
+    for scene in nusc.scene:
+        log = nusc.get("log", scene["log_token"])
+        assert log["location"] in ("boston-seaport", "singapore-onenorth", "singapore-queenstown",
+                                   "singapore-hollandvillage")
+        d = scene["description"].lower()
+        if log["location"].startswith("boston"):
+            assert "night" not in d            # as in nuScenes, Boston has no night scenes
+    assert any("night" in s["description"].lower() for s in nusc.scene)
+    assert any("rain" in s["description"].lower() for s in nusc.scene)
+
+
+def test_maps_load_through_devkit(smoke_world):
+    from nuscenes.map_expansion.map_api import NuScenesMap
+    m = NuScenesMap(str(smoke_world.world / "nuscenes"), "boston-seaport")
+    assert m.road_segment and m.lane and m.road_divider and m.lane_divider and m.drivable_area
+    lane = m.lane[0]
+    poly = m.extract_polygon(lane["polygon_token"])
+    c = poly.representative_point()
+    assert lane["token"] in m.layers_on_point(c.x, c.y)["lane"] or m.layers_on_point(c.x, c.y)["lane"]
+
+
+def test_lyft_loads_through_sdk(smoke_world):
+    from lyft_dataset_sdk.lyftdataset import LyftDataset
+    from lyft_dataset_sdk.utils.map_mask import MapMask
+    ly = LyftDataset(data_path=str(smoke_world.world / "lyft"), json_path=str(smoke_world.world / "lyft" / "data"),
+                     verbose=False)
+    path, boxes, K = ly.get_sample_data(ly.sample[0]["data"]["CAM_FRONT"])
+    assert path.exists() and K.shape == (3, 3)
+    ego = ly.get("ego_pose", ly.get("sample_data", ly.sample[0]["data"]["LIDAR_TOP"])["ego_pose_token"])
+    mask = MapMask(smoke_world.world / "lyft" / ly.map[0]["filename"], resolution=0.1)
+    assert mask.is_on_mask(ego["translation"][0], ego["translation"][1])     # the ego drives on the road
+
+
+def _rebuild(smoke_world, scene_name):
+    params = load(smoke_world.params)
+    job = next(j for j in gen.plan_jobs(params.world) if j.name == scene_name and j.dataset == "nuscenes")
+    scenery = gen.build_location(job.location, params.world)
+    scene, _ = gen.scene_of(job, params.world, scenery)
+    return job, scenery, scene
+
+
+def test_devkit_boxes_land_on_rendered_vehicles(smoke_world, nusc):
+    """A box from the devkit's own get_sample_data projects onto pixels our ray caster shows as
+    that vehicle, and LiDAR points inside it match num_lidar_pts."""
+    from nuscenes.utils.geometry_utils import points_in_box, view_points
+    checked = hits = 0
+    for scene in nusc.scene[:2]:
+        job, scenery, world_scene = _rebuild(smoke_world, scene["name"])
+        inst_of = {token("nuscenes", "inst", job.index, i): i for i in range(len(world_scene.movers))}
+        sample = nusc.get("sample", scene["first_sample_token"])
+        for channel in ("CAM_FRONT", "CAM_FRONT_LEFT", "CAM_FRONT_RIGHT", "CAM_BACK"):
+            sd = nusc.get("sample_data", sample["data"][channel])
+            _, boxes, K = nusc.get_sample_data(sd["token"])
+            pose = nusc.get("ego_pose", sd["ego_pose_token"])
+            cs = nusc.get("calibrated_sensor", sd["calibrated_sensor_token"])
+            global_T_cam = transform_matrix(pose["translation"], pose["rotation"]) @ \
+                transform_matrix(cs["translation"], cs["rotation"])
+            t = (sd["timestamp"] - job.t0_us) / 1e6
+            dyn = world_scene.boxes(t)
+            all_boxes = Boxes.concat([scenery.boxes, dyn])
+            for box in boxes:
+                ann = nusc.get("sample_annotation", box.token)
+                if ann["visibility_token"] != "4" or box.center[2] > 35:
+                    continue
+                u, v = view_points(box.center[:, None], K, normalize=True)[:2, 0]
+                if not (0 <= u < sd["width"] and 0 <= v < sd["height"]):
+                    continue
+                ray = np.linalg.inv(K) @ np.array([u, v, 1.0])
+                d = global_T_cam[:3, :3] @ (ray / np.linalg.norm(ray))
+                hit = cast(global_T_cam[:3, 3], d[None].astype(np.float32), all_boxes, 150.0)
+                checked += 1
+                b = hit.box[0]
+                hits += b >= len(scenery.boxes) and all_boxes.ident[b] == inst_of[ann["instance_token"]]
+        lidar = nusc.get("sample_data", sample["data"]["LIDAR_TOP"])
+        _, lboxes, _ = nusc.get_sample_data(lidar["token"])
+        pts = np.fromfile(smoke_world.world / "nuscenes" / lidar["filename"], np.float32).reshape(-1, 5)
+        if "rain" not in scene["description"].lower():
+            for box in lboxes:
+                ann = nusc.get("sample_annotation", box.token)
+                inside = points_in_box(box, pts[:, :3].T, wlh_factor=1.05).sum()   # points lie on the faces
+                assert abs(int(inside) - ann["num_lidar_pts"]) <= max(2, 0.1 * ann["num_lidar_pts"])
+    assert checked >= 3
+    assert hits / checked > 0.9
+
+
+def test_world_summary(smoke_world):
+    summary = json.loads((smoke_world.world / "world.json").read_text())
+    assert summary["datasets"]["nuscenes"]["scenes"] > 0 and summary["datasets"]["lyft"]["scenes"] > 0
+
+
+def test_same_seed_same_world(tmp_path, smoke_world):
+    """Tables are byte-identical when one scene is regenerated from the same seed."""
+    params = load(smoke_world.params)
+    job = gen.plan_jobs(params.world)[0]
+    gen._SCENERY[job.location] = gen.build_location(job.location, params.world)
+    a = gen._run_job((job, params.world, str(tmp_path / "a")))
+    b = gen._run_job((job, params.world, str(tmp_path / "b")))
+    assert json.dumps(a["records"]) == json.dumps(b["records"])
+    img = a["records"]["sample_data"][0]["filename"]
+    assert (tmp_path / "a" / "nuscenes" / img).read_bytes() == (tmp_path / "b" / "nuscenes" / img).read_bytes()
