@@ -1,5 +1,5 @@
-# The DAG: synthetic world -> split -> depth-GT cache -> contact sheets (-> teacher -> student ->
-# evaluate -> report, added with the model stages). Paths live here; hyperparameters in params.yaml.
+# The DAG: synthetic world -> split -> depth-GT cache (-> contact sheets) -> teacher -> student ->
+# evaluate -> report. Paths live here; hyperparameters in params.yaml.
 # Each stage depends on the library code it runs and on exactly the params it reads; profile
 # overrides are tracked per section (profiles.<profile>.<section>).
 vars:
@@ -67,4 +67,145 @@ stages:
       - reports/world/contact_sheets
     metrics:
       - reports/world/world_stats.json:
+          cache: false
+
+  objective:
+    foreach: ${methods}
+    do:
+      cmd: python -m stages.objective --params params.yaml --method ${item} --out data/objective/${item}.json
+      deps:
+        - stages/objective.py
+        - dualcross/train/methods.py
+      params:
+        - lambda_T
+        - lambda_dp
+        - lambda_D1
+        - lambda_D2
+      outs:
+        - data/objective/${item}.json:
+            cache: false
+
+  teacher:
+    matrix:
+      shift: ${shifts}
+      kind: [lidar_teacher, input_fusion]
+    cmd: >-
+      python -m stages.teacher --params params.yaml --splits data/splits --cache data/cache
+      --shift ${item.shift} --method ${item.kind} --out data/teacher/${item.shift}-${item.kind}
+      --losses data/plots/teacher/${item.shift}-${item.kind}.csv
+    deps:
+      - stages/teacher.py
+      - dualcross/train
+      - dualcross/model
+      - dualcross/losses.py
+      - dualcross/data
+      - dualcross/tracking.py
+      - data/splits/${item.shift}.json
+      - data/cache
+    params:
+      - seed
+      - model
+      - train
+      - data
+      - grid
+      - labels.classes
+      - source.dataset
+      - tracking
+      - wide_aug
+      - profiles.${profile}.model
+      - profiles.${profile}.train
+      - profiles.${profile}.data
+      - profiles.${profile}.grid
+    outs:
+      - data/teacher/${item.shift}-${item.kind}
+    plots:
+      - data/plots/teacher/${item.shift}-${item.kind}.csv:
+          cache: false
+          x: step
+          y: loss
+
+  student:
+    matrix:
+      shift: ${shifts}
+      method: ${methods}
+    cmd: >-
+      python -m stages.student --params params.yaml --splits data/splits --cache data/cache
+      --shift ${item.shift} --method ${item.method} --objective data/objective/${item.method}.json
+      --teachers data/teacher --out data/student/${item.shift}-${item.method}
+      --losses data/plots/student/${item.shift}-${item.method}.csv
+    deps:
+      - stages/student.py
+      - dualcross/train
+      - dualcross/model
+      - dualcross/losses.py
+      - dualcross/data
+      - dualcross/tracking.py
+      - data/splits/${item.shift}.json
+      - data/cache
+      - data/objective/${item.method}.json
+      - data/teacher/${item.shift}-lidar_teacher
+      - data/teacher/${item.shift}-input_fusion
+    params:
+      - seed
+      - model
+      - train
+      - data
+      - grid
+      - labels.classes
+      - source.dataset
+      - tracking
+      - wide_aug
+      - profiles.${profile}.model
+      - profiles.${profile}.train
+      - profiles.${profile}.data
+      - profiles.${profile}.grid
+    outs:
+      - data/student/${item.shift}-${item.method}
+    plots:
+      - data/plots/student/${item.shift}-${item.method}.csv:
+          cache: false
+          x: step
+          y: loss
+
+  evaluate:
+    matrix:
+      shift: ${shifts}
+      method: ${methods}
+    cmd: >-
+      python -m stages.evaluate --params params.yaml --splits data/splits --cache data/cache
+      --model data/student/${item.shift}-${item.method} --out data/eval/${item.shift}-${item.method}
+    deps:
+      - stages/evaluate.py
+      - dualcross/evaluate.py
+      - dualcross/model
+      - dualcross/data
+      - dualcross/viz.py
+      - data/splits/${item.shift}.json
+      - data/cache
+      - data/student/${item.shift}-${item.method}
+    params:
+      - eval
+      - tracking
+      - profiles.${profile}.eval
+    outs:
+      - data/eval/${item.shift}-${item.method}/pictures
+    metrics:
+      - data/eval/${item.shift}-${item.method}/metrics.json:
+          cache: false
+
+  report:
+    cmd: python -m stages.report --params params.yaml --eval data/eval --out reports
+    deps:
+      - stages/report.py
+      - dualcross/report
+      - data/eval
+    params:
+      - shifts
+      - methods
+      - profile
+    outs:
+      - reports/tables.md:
+          cache: false
+    metrics:
+      - reports/results.json:
           cache: false

@@ -38,9 +38,9 @@ world:
     - {dataset: nuscenes, location: singapore-hollandvillage, night: true, rain: true, count: 2}
     - {dataset: lyft, location: Palo Alto, night: false, rain: false, count: 16}
   samples_per_scene: 8
-  sweeps_per_keyframe: 4
+  sweeps_per_keyframe: 2    # enough for depth_gt.nsweeps 3; 4 for the LiDAR-density ablation (1-5)
   image_scale: 0.22       # 1600x900 -> 352x198 (nuScenes-like), 1920x1080 -> 422x238 (Lyft-like)
-  lidar_azimuth_step_deg: 0.6
+  lidar_azimuth_step_deg: 1.0
   map_size_m: 500.0
   illumination: {severity: 1.0}   # night: darkness, noise, lights
   weather: {severity: 1.0}        # rain: camera streaks/blur/reflections; LiDAR dropout/noise/near returns
@@ -78,6 +78,61 @@ data:
   depth_distribution: count
   fov_match: true
 
+# ---- model, training, evaluation, methods, tracking (stages teacher / student / evaluate) ------
+# Top level = the paper's setting (Sec. 4 Implementation Details); profiles override below.
+
+model:
+  encoder: efficientnet_b0      # efficientnet_b0 (paper) | resnet50 (detection table) | small (CPU)
+  encoder_weights: ""           # local torchvision state-dict file of ImageNet weights ('' = random init)
+  stochastic_depth: 0.2         # EfficientNet drop-connect in training (the official efficientnet_pytorch's)
+  neck_channels: 512            # stride-8 fused feature, the D2 input
+  context_channels: 64          # C, lifted along the depth bins
+  bev_decoder: resnet18         # resnet18 (LSS/DualCross) | lean
+  pooling: mean                 # the paper's text; the official code sums (cumsum trick)
+  heads: joint                  # joint: one network, K logits | per_class: K networks (official code)
+  discriminator_hidden: 64      # GAP + FC(C -> hidden) + ReLU + FC(hidden -> 1)
+
+train:
+  teacher_steps: 50000
+  student_steps: 200000
+  phase_steps: [100000, 150000]   # progressive (boston2singapore): Singapore-day, then all Singapore
+  teacher_batch_size: 8
+  student_batch_size: 4           # per domain: 4 source + 4 target samples a step
+  lr: 1.0e-3                      # Adam
+  weight_decay: 1.0e-7
+  grad_clip: 5.0
+  pos_weight: 2.13                # BCE positive weight of L_GT (LSS's vehicle value, used for every class)
+  lr_schedule: {name: constant, warmup_steps: 0, final_ratio: 0.0, step_every: 1, gamma: 1.0}
+  grl: {coefficient: 1.0, schedule: constant}   # the official constant lambda = 1; `dann` ramps it
+  alternate: false                # true: official source step, then target step (two optimizer steps)
+  log_every: 10
+  checkpoint_every: 10000
+  num_workers: 4                  # DataLoader workers per domain (the batches do not depend on it)
+  # torch threads: OMP_NUM_THREADS (torch's default is every core; use 1 with `dvc queue start -j 2`)
+
+eval:
+  batch_size: 4
+  ranges_m: [15.0, 30.0]          # near < 15 m <= mid < 30 m <= far, max(|x|, |y|) (official square masks)
+  pictures: 6
+  fps_iterations: 20
+  bf16: false
+  num_workers: 2
+
+# The methods to train and evaluate on every shift (dualcross.train.methods; `oracle` = the LiDAR
+# teacher evaluated on the target). The teachers (lidar_teacher, input_fusion) are trained as needed.
+# Every method weighs L_GT by 1 (the paper's Eq.; the official README used gt_lambda 0.1) and the
+# other terms by the top-level lambda_* when it uses them (0, not computed, when it does not).
+methods: [lss, wide_aug, vanilla_da, depth_supv_da, input_fusion_teacher, dualcross, oracle]
+
+# Wide-range Aug. (wide_aug and every DA method): random scales relative to the fit scale. The
+# paper does not record its range; this one is log-symmetric (x0.75 .. x1.33) around 1.
+wide_aug:
+  resize_lim: [0.75, 1.33]
+
+tracking:
+  experiment: dualcross
+  log_checkpoint: false           # true copies checkpoint.pt into MLflow (else only its path is tagged)
+
 profiles:
   smoke:
     world:
@@ -99,9 +154,39 @@ profiles:
       dbound: [4.0, 36.0, 2.0]
     data:
       final_dim: [32, 96]
+    model: {encoder: small, stochastic_depth: 0.0, neck_channels: 32, context_channels: 16,
+            bev_decoder: lean, discriminator_hidden: 16}
+    train: {teacher_steps: 4, student_steps: 4, phase_steps: [2, 2], teacher_batch_size: 2,
+            student_batch_size: 2, log_every: 1, checkpoint_every: 2, num_workers: 0}
+    eval: {batch_size: 2, pictures: 1, fps_iterations: 2, num_workers: 0}
   default:
+    world:
+      image_scale: 0.11     # 176x99 / 211x119: the network input (64x176) needs no more, 4x faster
+    grid:
+      xbound: [-50.0, 50.0, 1.0]
+      ybound: [-50.0, 50.0, 1.0]
+      dbound: [4.0, 44.0, 2.0]
     data:
       final_dim: [64, 176]
+    # CPU scale, measured on this 2-core machine (2 threads, 64x176 input, 5 of 6 cameras, 100x100
+    # grid at 1 m, D = 20): the small trunk + lean decoder (2.66 M parameters) trains a source-only
+    # step of 4 samples in ~0.5 s (encoder ~50 ms fwd, decoder ~110 ms fwd, backward ~300 ms;
+    # data 17 ms/sample in one worker); the ResNet-18 decoder is ~4.7x slower (6.9 vs 1.5 s a step,
+    # side by side) and EfficientNet-B0 8x slower per image than the small trunk (encoders.py).
+    # A DA step (source + target) ~1.0 s,
+    # DualCross (+ teacher forward) ~1.1-1.2 s. 300 steps: lss ~3 min, teacher ~3-4.5 min,
+    # dualcross ~6 min. After 300 steps on day2night the LiDAR teacher reaches source-val IoU
+    # vehicle 18.7 / road 59.3, lss road 53 (source) vs 34 (target, night), dualcross target road 51;
+    # camera-only vehicles need >= 600 steps to leave 0 (lss source vehicle 5 at 600-900 steps).
+    model: {encoder: small, stochastic_depth: 0.0, neck_channels: 128, context_channels: 32,
+            bev_decoder: lean, discriminator_hidden: 32}
+    train: {teacher_steps: 300, student_steps: 300, phase_steps: [120, 180], teacher_batch_size: 4,
+            student_batch_size: 4, log_every: 10, checkpoint_every: 100, num_workers: 1}
+    eval: {batch_size: 4, pictures: 4, fps_iterations: 10, num_workers: 1}
   paper:
-    world:
-      image_scale: 0.22
+    world: {}
+    grid: {}
+    data: {}
+    model: {}
+    train: {}
+    eval: {}

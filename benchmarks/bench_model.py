@@ -22,8 +22,7 @@ per source training step (batch 1, 2 threads), paper config.
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import statistics
+import os
 import time
 from dataclasses import dataclass
 from typing import Callable
@@ -108,18 +107,40 @@ def build(setting: Setting, fast: bool) -> LiftSplatNet:
     return net.to(memory_format=torch.channels_last) if fast else net
 
 
-def median_seconds(fn: Callable[[], object], iters: int) -> float:
-    fn()                                               # warm-up (allocator, oneDNN primitives)
-    times = []
+def _busy_seconds() -> float:
+    """CPU seconds run by all processes so far (/proc/stat, Linux; NaN elsewhere)."""
+    try:
+        with open("/proc/stat") as stat:
+            user, nice, system, _idle, _iowait, irq, softirq, steal = map(int, stat.readline().split()[1:9])
+    except (OSError, ValueError):
+        return float("nan")
+    return (user + nice + system + irq + softirq + steal) / os.sysconf("SC_CLK_TCK")
+
+
+@dataclass(frozen=True)
+class Timing:
+    seconds: float          # the fastest timed call
+    others: float           # share of all cores that other processes used during that call
+
+
+def fastest(fn: Callable[[], object], iters: int) -> Timing:
+    """Fastest of ``iters`` timed calls after one warm-up (allocator, oneDNN primitives): on a
+    shared machine other processes only add time, so the minimum is the estimate, and the CPU
+    they took during it (from /proc/stat) says how much to trust it."""
+    fn()
+    best = Timing(float("inf"), float("nan"))
     for _ in range(iters):
-        start = time.perf_counter()
+        busy, own, start = _busy_seconds(), time.process_time(), time.perf_counter()
         fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
+        wall = time.perf_counter() - start
+        others = (_busy_seconds() - busy - (time.process_time() - own)) / (wall * os.cpu_count())
+        if wall < best.seconds:
+            best = Timing(wall, max(0.0, others))
+    return best
 
 
-def inference(setting: Setting, path: str, iters: int) -> tuple[float, torch.Tensor]:
-    """Seconds per sample at batch 1 and the logits."""
+def inference(setting: Setting, path: str, iters: int) -> tuple[Timing, torch.Tensor]:
+    """Time per sample at batch 1 and the logits."""
     net, batch = build(setting, path != "naive").eval(), make_batch(setting, 1)
     if path == "naive":
         run = lambda: net(batch).logits                                       # autograd on
@@ -127,12 +148,12 @@ def inference(setting: Setting, path: str, iters: int) -> tuple[float, torch.Ten
         def run() -> torch.Tensor:
             with torch.inference_mode(), torch.autocast("cpu", torch.bfloat16, enabled=path == "fast+bf16"):
                 return net(batch).logits.float()
-    seconds = median_seconds(run, iters)
-    return seconds, run().detach().clone()
+    timing = fastest(run, iters)
+    return timing, run().detach().clone()
 
 
-def training(setting: Setting, path: str, batch_size: int, iters: int) -> float:
-    """Seconds per training step (forward, losses, backward, Adam step)."""
+def training(setting: Setting, path: str, batch_size: int, iters: int) -> Timing:
+    """Time per training step (forward, losses, backward, Adam step)."""
     net, batch = build(setting, path != "naive").train(), make_batch(setting, batch_size)
     optimizer = torch.optim.Adam(net.parameters(), lr=1e-3, weight_decay=1e-7)
 
@@ -145,34 +166,42 @@ def training(setting: Setting, path: str, batch_size: int, iters: int) -> float:
         loss.backward()
         optimizer.step()
 
-    return median_seconds(step, iters)
+    return fastest(step, iters)
 
 
 def run_setting(setting: Setting, paths: list[str], iters: int) -> None:
     net = build(setting, False)
     print(f"\n== {setting.name}: {setting.model}\n   grid {setting.grid}, input {setting.final_dim}, "
           f"{setting.cams} cameras, {count_parameters(net) / 1e6:.2f} M parameters")
-    rows: dict[str, dict[str, float]] = {p: {} for p in paths}
+    rows: dict[str, dict[str, Timing]] = {p: {} for p in paths}
     logits: dict[str, torch.Tensor] = {}
+    # Paths interleaved per measurement, so that they see about the same background load.
     for path in paths:
         rows[path]["inference"], logits[path] = inference(setting, path, iters)
-        for size in sorted({1, setting.batch_size}):
+    for size in sorted({1, setting.batch_size}):
+        for path in paths:
             rows[path][f"train@{size}"] = training(setting, path, size, iters)
     columns = list(rows[paths[0]])
-    print(f"   {'':10s}" + "".join(f"{c + ' ms':>16s}" for c in columns))
+    print("   ms (others' CPU %)" + "".join(f"{c:>20s}" for c in columns))
     for path in paths:
-        print(f"   {path:10s}" + "".join(f"{rows[path][c] * 1e3:16.1f}" for c in columns))
-    for path in paths[1:]:
-        print(f"   {'x ' + path:10s}" + "".join(f"{rows['naive'][c] / rows[path][c]:15.2f}x" for c in columns))
+        print(f"   {path:17s}" + "".join(f"{rows[path][c].seconds * 1e3:13.1f} ({rows[path][c].others:3.0%})"
+                                        for c in columns))
     if setting.name == "paper":
-        print(f"   {'official':10s}" + "".join(f"{OFFICIAL_S[c] * 1e3:16.1f}" if c in OFFICIAL_S else f"{'':16s}"
-                                               for c in columns))
+        print(f"   {'official code':17s}" + "".join(f"{OFFICIAL_S[c] * 1e3:13.1f}{'':7s}" if c in OFFICIAL_S
+                                                    else f"{'':20s}" for c in columns))
+    for path in paths[1:]:
+        print(f"   {'naive / ' + path:17s}" + "".join(
+            f"{rows['naive'][c].seconds / rows[path][c].seconds:12.2f}x{'':7s}" for c in columns))
+    if setting.name == "paper":
+        print(f"   {'official / fast':17s}" + "".join(
+            f"{OFFICIAL_S[c] / rows['fast'][c].seconds:12.2f}x{'':7s}" if c in OFFICIAL_S else f"{'':20s}"
+            for c in columns))
     for path in paths[1:]:
         diff = (logits[path] - logits["naive"]).abs().max().item()
-        scale = logits["naive"].abs().max().item()
-        print(f"   {path}: max |logits - naive| = {diff:.3g} (max |logit| {scale:.3g})")
-    per_step = {c: rows[paths[-1]][c] / (1 if c == "inference" else int(c.split("@")[1])) for c in columns}
-    print(f"   {paths[-1]} per sample: " + ", ".join(f"{c} {v * 1e3:.1f} ms" for c, v in per_step.items()))
+        print(f"   {path}: max |logits - naive| = {diff:.3g} (max |logit| {logits['naive'].abs().max().item():.3g})")
+    for path in paths[1:]:
+        per_sample = {c: rows[path][c].seconds / (1 if c == "inference" else int(c.split("@")[1])) for c in columns}
+        print(f"   {path} per sample: " + ", ".join(f"{c} {v * 1e3:.1f} ms" for c, v in per_sample.items()))
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -184,10 +213,11 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
     paths = ["naive", "fast"] + (["fast+bf16"] if args.bf16 else [])
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, median of {args.iters} "
-          f"after 1 warm-up")
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, fastest of {args.iters} "
+          f"after 1 warm-up; load average {os.getloadavg()[0]:.2f}")
     for name in args.only or list(SETTINGS):
         run_setting(SETTINGS[name], paths, args.iters)
+    print(f"\nload average at the end {os.getloadavg()[0]:.2f}")
 
 
 if __name__ == "__main__":

@@ -21,6 +21,8 @@ from typing import Any, Literal
 
 import yaml
 
+from dualcross.model.spec import ModelConfig  # torch-free; the model's own section
+
 
 class ConfigError(ValueError):
     """One or more problems in a params file; ``problems`` has one line per problem."""
@@ -180,6 +182,130 @@ class DataConfig:
     fov_match: bool                 # scale target images to the source field of view
 
 
+# ---- training, evaluation, methods, tracking (the model issue's sections) -------------------
+
+@dataclass(frozen=True)
+class LrSchedule:
+    """The learning rate as a pure function of the step (dualcross.train.schedules.learning_rate).
+
+    name:          "constant" (the paper and the official code), "cosine" (to final_ratio * lr at
+                   the last step) or "step" (times gamma every step_every steps)
+    warmup_steps:  linear warm-up from 0 over this many steps (0: none)
+    """
+
+    name: Literal["constant", "cosine", "step"]
+    warmup_steps: int
+    final_ratio: float
+    step_every: int
+    gamma: float
+
+    def validate(self, key: str) -> list[str]:
+        problems = []
+        if self.warmup_steps < 0:
+            problems.append(f"{key}.warmup_steps: must be >= 0, got {self.warmup_steps}")
+        if not 0.0 <= self.final_ratio <= 1.0:
+            problems.append(f"{key}.final_ratio: expected [0, 1], got {self.final_ratio}")
+        if self.step_every < 1:
+            problems.append(f"{key}.step_every: must be >= 1, got {self.step_every}")
+        if not 0.0 < self.gamma <= 1.0:
+            problems.append(f"{key}.gamma: expected (0, 1], got {self.gamma}")
+        return problems
+
+
+@dataclass(frozen=True)
+class GrlConfig:
+    """Gradient reversal coefficient: ``constant`` (the official code, 1.0) or ``dann``, Ganin &
+    Lempitsky's ramp coefficient * (2 / (1 + exp(-10 p)) - 1) with p the fraction of the run."""
+
+    coefficient: float
+    schedule: Literal["constant", "dann"]
+
+    def validate(self, key: str) -> list[str]:
+        return [] if self.coefficient >= 0 else [f"{key}.coefficient: must be >= 0, got {self.coefficient}"]
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One training run (teacher or student). A step is one source batch plus, for methods that
+    use the target, one target batch; both go into one summed loss and one optimizer step (or,
+    with ``alternate``, the official code's two optimizer steps: source, then target)."""
+
+    teacher_steps: int
+    student_steps: int
+    phase_steps: list[int]          # progressive methods on a shift with phases: steps per target
+                                    # phase in order (their sum replaces student_steps)
+    teacher_batch_size: int
+    student_batch_size: int         # per domain: B source + B target samples a step
+    lr: float
+    weight_decay: float
+    grad_clip: float                # max global gradient norm
+    pos_weight: float               # BCE positive weight of L_GT (LSS: 2.13)
+    lr_schedule: LrSchedule
+    grl: GrlConfig
+    alternate: bool
+    log_every: int                  # steps between logged loss parts
+    checkpoint_every: int           # steps between checkpoints (the last step always writes one)
+    num_workers: int                # DataLoader workers per domain (batches do not depend on it)
+
+    def validate(self, key: str) -> list[str]:
+        problems = []
+        for name in ("teacher_steps", "student_steps", "teacher_batch_size", "student_batch_size",
+                     "log_every", "checkpoint_every"):
+            if getattr(self, name) < 1:
+                problems.append(f"{key}.{name}: must be >= 1, got {getattr(self, name)}")
+        for i, steps in enumerate(self.phase_steps):
+            if steps < 1:
+                problems.append(f"{key}.phase_steps[{i}]: must be >= 1, got {steps}")
+        for name in ("lr", "grad_clip", "pos_weight"):
+            if getattr(self, name) <= 0:
+                problems.append(f"{key}.{name}: must be > 0, got {getattr(self, name)}")
+        if self.weight_decay < 0:
+            problems.append(f"{key}.weight_decay: must be >= 0, got {self.weight_decay}")
+        if self.num_workers < 0:
+            problems.append(f"{key}.num_workers: must be >= 0, got {self.num_workers}")
+        return problems
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """Evaluation (dualcross.evaluate). IoU is always at probability 0.5."""
+
+    batch_size: int
+    ranges_m: tuple[float, float]   # near / mid / far split: cell-centre max(|x|, |y|) <= r1 is near,
+                                    # <= r2 mid, else far (the official square masks: 15, 30 m)
+    pictures: int                   # target-val samples rendered as prediction pictures
+    fps_iterations: int             # timed batch-1 forward passes for the FPS number
+    bf16: bool                      # also evaluate target val under CPU bf16 autocast (IoU change)
+    num_workers: int                # DataLoader workers
+
+    def validate(self, key: str) -> list[str]:
+        problems = []
+        if self.batch_size < 1 or self.fps_iterations < 1 or self.pictures < 0 or self.num_workers < 0:
+            problems.append(f"{key}: batch_size and fps_iterations must be >= 1, pictures and "
+                            f"num_workers >= 0")
+        if not 0 < self.ranges_m[0] < self.ranges_m[1]:
+            problems.append(f"{key}.ranges_m: expected 0 < near < mid, got {list(self.ranges_m)}")
+        return problems
+
+
+@dataclass(frozen=True)
+class WideAugConfig:
+    """The random-scale range of every method with wide augmentation (the paper's "Wide-range
+    Aug.", whose range it does not record); relative to the fit scale, as data.augment.resize_lim."""
+
+    resize_lim: tuple[float, float]
+
+    def validate(self, key: str) -> list[str]:
+        lo, hi = self.resize_lim
+        return [] if 0 < lo <= hi else [f"{key}.resize_lim: expected 0 < lo <= hi, got {[lo, hi]}"]
+
+
+@dataclass(frozen=True)
+class TrackingConfig:
+    experiment: str                 # MLflow experiment (one per project)
+    log_checkpoint: bool            # copy the checkpoint file into MLflow (else only its path)
+
+
 @dataclass(frozen=True)
 class Params:
     profile: str
@@ -196,6 +322,12 @@ class Params:
     labels: LabelConfig
     depth_gt: DepthGTConfig
     data: DataConfig
+    model: ModelConfig
+    train: TrainConfig
+    eval: EvalConfig
+    methods: list[str]
+    wide_aug: WideAugConfig
+    tracking: TrackingConfig
     profiles: dict[str, dict]
 
     def validate(self, key: str) -> list[str]:
@@ -207,6 +339,10 @@ class Params:
         for i, shift in enumerate(self.shifts):
             if shift not in SHIFTS:
                 problems.append(f"shifts[{i}]: unknown shift {shift!r}; known: {sorted(SHIFTS)}")
+        from dualcross.train.methods import METHODS  # torch-free table
+        for i, method in enumerate(self.methods):
+            if method not in METHODS:
+                problems.append(f"methods[{i}]: unknown method {method!r}; known: {sorted(METHODS)}")
         return problems
 
 
@@ -339,6 +475,16 @@ def resolve(raw: dict, source: str = "params") -> Params:
     _merge({k: v for k, v in raw.items() if k != "profiles"}, overrides, f"profiles.{profile}", problems)
     merged["profiles"] = profiles
     params = _build(Params, merged, "", problems)
+    if problems:
+        raise ConfigError(problems, source)
+    return params
+
+
+def from_dict(raw: dict, source: str = "stored params") -> Params:
+    """Rebuild and re-validate ``Params`` from ``dataclasses.asdict(params)`` (what checkpoints
+    store), so a trained model is rebuilt with the params it was trained with."""
+    problems: list[str] = []
+    params = _build(Params, raw, "", problems)
     if problems:
         raise ConfigError(problems, source)
     return params

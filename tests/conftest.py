@@ -38,3 +38,35 @@ def smoke_world(tmp_path_factory) -> SmokeWorld:
     assert split.main(["--params", str(params), "--world", str(w), "--out", str(s)]) == 0
     assert depth_gt.main(["--params", str(params), "--world", str(w), "--splits", str(s), "--out", str(c)]) == 0
     return SmokeWorld(params, w, s, c)
+
+
+# --------------------------------------------------------------------------------------------
+# Training fixtures (model issue): a trained smoke LiDAR teacher, shared by the training tests
+# --------------------------------------------------------------------------------------------
+
+@dataclass
+class SmokeTeacher:
+    shift: str
+    run_dir: Path
+
+
+@pytest.fixture(scope="session")
+def smoke_teacher(smoke_world, tmp_path_factory) -> SmokeTeacher:
+    """The LiDAR teacher of boston2singapore (the shift with progressive phases), smoke profile,
+    trained without MLflow."""
+    import os
+
+    from dualcross.config import load
+    from dualcross.train.run import execute
+    out = tmp_path_factory.mktemp("teacher") / "boston2singapore"
+    before = os.environ.get("DUALCROSS_TRACKING")
+    os.environ["DUALCROSS_TRACKING"] = "off"
+    try:
+        execute(load(smoke_world.params), "lidar_teacher", "boston2singapore", smoke_world.splits,
+                smoke_world.cache, out, None, stage="teacher")
+    finally:
+        if before is None:
+            os.environ.pop("DUALCROSS_TRACKING")
+        else:
+            os.environ["DUALCROSS_TRACKING"] = before
+    return SmokeTeacher("boston2singapore", out)

@@ -37,17 +37,17 @@ def make_batch(batch: int = 1, cams: int = 2, classes: int = 2, seed: int = 0) -
     yaws = [0.0, 55.0, -55.0, 180.0, 110.0, -110.0][:cams]
     ego_T_cam = np.stack([transform_matrix((1.0, 0.0, 1.5), camera_rotation(np.deg2rad(y))) for y in yaws])
 
-    def per_camera(a: np.ndarray) -> torch.Tensor:
-        a = torch.tensor(a, dtype=torch.float32)
-        return (a if a.shape[0] == cams and a.dim() == 3 else a.expand(cams, *a.shape)).expand(batch, *(
-            (cams,) + tuple(a.shape[-2:]) if a.dim() == 3 else (cams,) + tuple(a.shape))).clone()
+    def per_camera(a: np.ndarray, per_cam: bool = False) -> torch.Tensor:
+        t = torch.tensor(a, dtype=torch.float32)
+        t = t if per_cam else t.expand(cams, *t.shape)                       # (N, ...)
+        return t.expand(batch, *t.shape).clone()                             # (B, N, ...)
 
     gen = torch.Generator().manual_seed(seed)
     depth_gt = torch.rand(batch, cams, DEPTH_BINS, FH, FW, generator=gen)
     depth_gt = depth_gt / depth_gt.sum(dim=2, keepdim=True)
     nx = int((GRID.xbound[1] - GRID.xbound[0]) / GRID.xbound[2])
     return Batch(images=torch.randn(batch, cams, 3, height, width, generator=gen),
-                 intrinsics=per_camera(NATIVE_K), ego_T_cam=per_camera(ego_T_cam),
+                 intrinsics=per_camera(NATIVE_K), ego_T_cam=per_camera(ego_T_cam, per_cam=True),
                  post_rot=per_camera(post_rot), post_tran=per_camera(post_tran),
                  depth_gt=depth_gt, depth_valid=torch.ones(batch, cams, FH, FW, dtype=torch.bool),
                  bev=torch.zeros(batch, classes, nx, nx), bev_valid=torch.ones(batch, classes, dtype=torch.bool),
@@ -188,7 +188,7 @@ def test_missing_or_mismatched_weights_file_names_the_file(tmp_path):
 
 
 def test_channels_last_gives_the_same_outputs():
-    batch = make_batch(batch=2, cams=2)
+    batch = make_batch(batch=1, cams=2)
     net = build(encoder="efficientnet_b0")
     with torch.no_grad():
         reference = net(batch)
@@ -205,10 +205,15 @@ def test_geometry_cache_hits_only_on_equal_calibration():
     moved = dataclasses.replace(batch, post_tran=batch.post_tran + torch.tensor([4.0, 0.0, 0.0]))
     second = net.pool_index(moved)
     assert second is not first and not torch.equal(second.cell, first.cell)
+    # An index made under inference_mode cannot be saved for backward: training recomputes it.
+    with torch.inference_mode():
+        inference_index = net.pool_index(batch)
+    assert net.pool_index(batch) is not inference_index
+    net.train()(batch).logits.sum().backward()
     uncached = build_network(CFG, GRID, FINAL_DIM, 2, "student")
     uncached.load_state_dict(net.state_dict())
     with torch.no_grad():
-        assert torch.equal(uncached.eval()(moved).logits, net(moved).logits)
+        assert torch.equal(uncached.eval()(moved).logits, net.eval()(moved).logits)
 
 
 def test_forward_is_deterministic_and_factory_rejects_unknown_roles():

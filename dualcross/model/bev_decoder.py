@@ -31,7 +31,7 @@ BEV_DECODERS: dict[str, DecoderShape] = {
 }
 
 
-def _resnet_stage(in_channels: int, out_channels: int, blocks: int, stride: int) -> nn.Sequential:
+def resnet_stage(in_channels: int, out_channels: int, blocks: int, stride: int) -> nn.Sequential:
     """ResNet ``_make_layer`` for BasicBlocks, with torchvision's init and ``zero_init_residual``
     (as LSS's ``resnet18(zero_init_residual=True)``): each block starts as the identity."""
     shortcut = None
@@ -68,9 +68,9 @@ class BevDecoder(nn.Module):
         width, blocks = BEV_DECODERS[variant].width, BEV_DECODERS[variant].blocks
         self.stem = nn.Sequential(nn.Conv2d(in_channels, width, 7, 2, 3, bias=False),
                                   nn.BatchNorm2d(width), nn.ReLU(inplace=True))
-        self.layer1 = _resnet_stage(width, width, blocks, 1)
-        self.layer2 = _resnet_stage(width, 2 * width, blocks, 2)
-        self.layer3 = _resnet_stage(2 * width, 4 * width, blocks, 2)
+        self.layer1 = resnet_stage(width, width, blocks, 1)
+        self.layer2 = resnet_stage(width, 2 * width, blocks, 2)
+        self.layer3 = resnet_stage(2 * width, 4 * width, blocks, 2)
         self.up1 = nn.Sequential(*_conv_bn_relu(5 * width, 4 * width), *_conv_bn_relu(4 * width, 4 * width))
         self.up2 = nn.Sequential(*_conv_bn_relu(4 * width, 2 * width), nn.Conv2d(2 * width, num_classes, 1))
         self.in_channels = in_channels

@@ -18,8 +18,8 @@ import torch
 import torch.nn.functional as F
 import torchvision
 from torch import nn
-from torchvision.models.resnet import BasicBlock
 
+from dualcross.model.bev_decoder import resnet_stage
 from dualcross.model.spec import ModelConfig
 
 
@@ -43,18 +43,10 @@ def load_weights_file(module: nn.Module, path: str, what: str) -> None:
         raise ValueError(f"{what} weights file {path!r} does not match the {what} architecture: {err}") from err
 
 
-def _basic_stage(in_channels: int, out_channels: int, stride: int) -> BasicBlock:
-    """One ResNet BasicBlock, with the 1x1 projection shortcut when the shape changes."""
-    shortcut = None
-    if stride != 1 or in_channels != out_channels:
-        shortcut = nn.Sequential(nn.Conv2d(in_channels, out_channels, 1, stride, bias=False),
-                                 nn.BatchNorm2d(out_channels))
-    return BasicBlock(in_channels, out_channels, stride, shortcut)
-
-
 class SmallTrunk(nn.Module):
     """A CPU-profile trunk: a 3x3 stride-2 stem and one ResNet BasicBlock per stride-2 stage,
-    widths 32/32/64/128/256 at strides 2/4/8/16/32 (1.2 M parameters).
+    widths 32/32/64/128/256 at strides 2/4/8/16/32 (1.2 M parameters), initialised as the BEV
+    decoder's ResNet stages.
 
     Measured on 2 CPU threads at 64x176, batch 24, forward+backward+Adam: 3.2 ms/image against
     25.5 for EfficientNet-B0 (3.6 M; depthwise backward is slow on CPU), 14.2 for ResNet-18
@@ -64,10 +56,10 @@ class SmallTrunk(nn.Module):
     def __init__(self) -> None:
         super().__init__()
         self.stem = nn.Sequential(nn.Conv2d(3, 32, 3, 2, 1, bias=False), nn.BatchNorm2d(32),
-                                  nn.ReLU(inplace=True), _basic_stage(32, 32, 2))
-        self.stage8 = _basic_stage(32, 64, 2)
-        self.stage16 = _basic_stage(64, 128, 2)
-        self.stage32 = _basic_stage(128, 256, 2)
+                                  nn.ReLU(inplace=True), resnet_stage(32, 32, 1, 2))
+        self.stage8 = resnet_stage(32, 64, 1, 2)
+        self.stage16 = resnet_stage(64, 128, 1, 2)
+        self.stage32 = resnet_stage(128, 256, 1, 2)
 
     def forward(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         r8 = self.stage8(self.stem(images))

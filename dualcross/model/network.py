@@ -78,6 +78,8 @@ class GeometryCache:
         if self.key is None or any(a.shape != b.shape or a.device != b.device or not torch.equal(a, b)
                                    for a, b in zip(key, self.key)):
             return None
+        if self.index.cell.is_inference() and not torch.is_inference_mode_enabled():
+            return None  # made under inference_mode: autograd may not save it for backward
         return self.index
 
     def store(self, key: tuple[torch.Tensor, ...], index: PoolIndex) -> None:

@@ -1,0 +1,241 @@
+"""Evaluation: BEV IoU (all / near / mid / far), depth cross-entropy error, size and speed.
+
+* **IoU** per class at probability 0.5 (logit > 0), as the official ``get_val_info``: Sigma
+  intersection / Sigma union over every pixel of every sample of the split, not a mean of
+  per-sample IoUs (reference-code.md 6). Samples whose class is unlabelled (``bev_valid`` False:
+  Lyft's road and lane) are left out of that class. None when a class has no valid sample or
+  an empty union. Values are fractions in [0, 1].
+* **Near / mid / far** (the official ``viz_bad_samples`` square masks): a cell is *near* when
+  its centre has max(|x|, |y|) < r1, *mid* when < r2, *far* otherwise, with (r1, r2) =
+  ``eval.ranges_m`` (official: 15, 30 m, i.e. the centre 60x60 cells, the 120x120 ring and the
+  rest of a 200x200 grid at 0.5 m). The official labels "0-30 m, 30-60 m, 60-100 m" are box widths.
+* **Depth CEE** (appendix table "Our proposed modules..."): the mean over LiDAR-covered feature
+  cells of -Sigma_d alpha_d log p_d, alpha the LiDAR distribution (the depth_gt of the batch).
+  Our cache has LiDAR on every split, so it is given on target and source val; None for a network
+  that takes its depth from LiDAR.
+* **Size and speed**: parameters of the deployed network (no discriminators, no teacher) and
+  batch-1 inference FPS (inference mode, channels-last, cached pooling index).
+"""
+from __future__ import annotations
+
+import statistics
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from dualcross.config import GridConfig
+from dualcross.data.batch import Batch
+from dualcross.model.network import LiftSplatNet, NetOutput, count_parameters
+
+REGIONS = ("near", "mid", "far")
+
+
+def region_masks(grid: GridConfig, ranges_m: tuple[float, float]) -> torch.Tensor:
+    """(3, X, Y) bool masks near / mid / far of the BEV grid (module docstring)."""
+    def centres(bound: tuple[float, float, float]) -> torch.Tensor:
+        lo, hi, step = bound
+        n = int(round((hi - lo) / step))
+        return lo + step * (torch.arange(n, dtype=torch.float64) + 0.5)
+    x, y = centres(grid.xbound), centres(grid.ybound)
+    radius = torch.maximum(x.abs()[:, None], y.abs()[None, :])                # (X, Y)
+    near = radius < ranges_m[0]
+    mid = (radius < ranges_m[1]) & ~near
+    return torch.stack([near, mid, ~(near | mid)])
+
+
+@dataclass
+class IouTotals:
+    """Sigma intersection and Sigma union per region (all, near, mid, far) and class."""
+
+    classes: list[str]
+    masks: torch.Tensor                                  # (3, X, Y) bool
+    intersection: torch.Tensor = field(init=False)       # (4, K) float64
+    union: torch.Tensor = field(init=False)
+    labelled: torch.Tensor = field(init=False)           # (K,) samples with the class labelled
+
+    def __post_init__(self) -> None:
+        k = len(self.classes)
+        self.intersection = torch.zeros(4, k, dtype=torch.float64)
+        self.union = torch.zeros(4, k, dtype=torch.float64)
+        self.labelled = torch.zeros(k, dtype=torch.int64)
+
+    def update(self, logits: torch.Tensor, bev: torch.Tensor, valid: torch.Tensor) -> None:
+        """logits, bev (B, K, X, Y); valid (B, K) bool."""
+        assert logits.shape == bev.shape, f"logits {tuple(logits.shape)} vs bev {tuple(bev.shape)}"
+        pred = logits > 0                                                      # p > 0.5
+        gt = bev > 0.5
+        keep = valid[:, :, None, None]                                         # (B, K, 1, 1)
+        inter = (pred & gt & keep)
+        union = ((pred | gt) & keep)
+        regions = torch.cat([torch.ones_like(self.masks[:1]), self.masks]).to(logits.device)  # (4, X, Y)
+        # (B, K, X, Y) x (4, X, Y) -> (4, K)
+        self.intersection += torch.einsum("bkxy,rxy->rk", inter.double(), regions.double()).cpu()
+        self.union += torch.einsum("bkxy,rxy->rk", union.double(), regions.double()).cpu()
+        self.labelled += valid.sum(0).cpu()
+
+    def iou(self) -> dict[str, dict[str, float | None]]:
+        """{"iou": {class: value}, "iou_near": ..., "iou_mid": ..., "iou_far": ...}."""
+        out = {}
+        for r, region in enumerate(("iou",) + tuple(f"iou_{n}" for n in REGIONS)):
+            out[region] = {name: (float(self.intersection[r, k] / self.union[r, k])
+                                  if self.labelled[k] > 0 and self.union[r, k] > 0 else None)
+                           for k, name in enumerate(self.classes)}
+        values = [v for v in out["iou"].values() if v is not None]
+        out["iou_mean"] = float(np.mean(values)) if values else None
+        return out
+
+
+def depth_ce_totals(output: NetOutput, batch: Batch) -> tuple[float, int]:
+    """(Sigma over LiDAR-covered cells of the depth cross-entropy, number of cells)."""
+    total, cells = 0.0, 0
+    for logits in output.member_depth_logits():                              # (B, N, D, fH, fW)
+        log_prob = F.log_softmax(logits.double(), dim=2)
+        gt = batch.depth_gt.double()
+        gt = gt / gt.sum(dim=2, keepdim=True).clamp(min=1e-12)
+        per_cell = -torch.where(gt > 0, gt * log_prob, torch.zeros_like(log_prob)).sum(dim=2)
+        valid = batch.depth_valid                                              # (B, N, fH, fW)
+        total += float(per_cell[valid].sum())
+        cells += int(valid.sum())
+    return total, cells
+
+
+def evaluate_split(network: LiftSplatNet, loader, classes: list[str], grid: GridConfig,
+                   ranges_m: tuple[float, float], bf16: bool = False) -> dict:
+    """IoUs and depth CEE of ``network`` over every batch of ``loader``."""
+    network.eval()
+    totals = IouTotals(list(classes), region_masks(grid, ranges_m))
+    ce_sum, ce_cells, samples = 0.0, 0, 0
+    with torch.inference_mode(), torch.autocast("cpu", torch.bfloat16, enabled=bf16):
+        for batch in loader:
+            output = network(batch)
+            totals.update(output.logits.float(), batch.bev, batch.bev_valid)
+            if output.depth_logits is not None:
+                s, c = depth_ce_totals(output, batch)
+                ce_sum, ce_cells = ce_sum + s, ce_cells + c
+            samples += batch.size
+    return {"samples": samples, **totals.iou(),
+            "depth_cee": ce_sum / ce_cells if ce_cells else None}
+
+
+def measure_speed(network: LiftSplatNet, batch: Batch, iterations: int) -> dict:
+    """Parameters (millions) and batch-1 inference speed of the deployed network."""
+    network.eval()
+    one = Batch(**{k: (v[:1] if torch.is_tensor(v) else v[:1]) if v is not None else None
+                   for k, v in vars(batch).items()})
+    times = []
+    with torch.inference_mode():
+        network(one)                                                           # warm-up
+        for _ in range(iterations):
+            start = time.perf_counter()
+            network(one)
+            times.append(time.perf_counter() - start)
+    seconds = statistics.median(times)
+    return {"params_m": count_parameters(network) / 1e6, "ms_per_sample": seconds * 1e3,
+            "fps": 1.0 / seconds, "threads": torch.get_num_threads()}
+
+
+def iou_change(reference: dict, other: dict) -> dict[str, float | None]:
+    """Per-class IoU difference other - reference (e.g. bf16 - fp32)."""
+    return {k: (None if v is None or other["iou"][k] is None else other["iou"][k] - v)
+            for k, v in reference["iou"].items()}
+
+
+def picture_indices(size: int, count: int) -> list[int]:
+    """``count`` sample indices spread evenly over a split of ``size`` samples."""
+    if size == 0 or count == 0:
+        return []
+    return sorted({int(i) for i in np.linspace(0, size - 1, min(count, size)).round()})
+
+
+def prediction_pictures(network: LiftSplatNet, dataset, count: int, classes: list[str],
+                        out_dir, header: str) -> list:
+    """Render ``count`` samples of ``dataset`` (cameras + predicted BEV + ground truth) as PNGs
+    named after their sample tokens; returns the paths."""
+    from pathlib import Path
+
+    from dualcross.data.dataset import collate
+    from dualcross.viz import denormalise, prediction_sheet, save_rgb
+    network.eval()
+    out_dir = Path(out_dir)
+    paths = []
+    for index in picture_indices(len(dataset), count):
+        sample = dataset[index]
+        with torch.inference_mode():
+            logits = network(collate([sample])).logits[0].float()                 # (K, X, Y)
+        pred = (logits > 0).numpy().astype(np.float32)
+        record = dataset.cache.samples[dataset.ids[index]]
+        titles = [c["channel"].replace("CAM_", "") for c in record["cameras"]]
+        cameras = [denormalise(img) for img in sample["images"]]
+        sheet = prediction_sheet(cameras, titles, pred, sample["bev"], list(classes),
+                                 f"{header}  {record['scene']}  {sample['token'][:8]}")
+        path = out_dir / f"{index:04d}_{sample['token'][:12]}.png"
+        save_rgb(path, sheet)
+        paths.append(path)
+    return paths
+
+
+# --------------------------------------------------------------------------------------------
+# A run folder -> metrics JSON + pictures (what the ``evaluate`` stage calls)
+# --------------------------------------------------------------------------------------------
+
+def evaluate_run(run_dir, splits_dir, cache_root, out_dir, current, stage: str = "evaluate",
+                 metrics_path=None) -> dict:
+    """Evaluate a run folder (dualcross.train.run) on its shift's target val and source val with
+    the params it was trained with; writes the metrics JSON (``metrics_path``, default
+    ``<out>/metrics.json``) and ``<out>/pictures/``, and logs one MLflow run. ``current`` are the
+    current params: their ``eval`` and ``tracking`` sections are used, and they fill params keys
+    added since the checkpoint was written."""
+    import dataclasses
+    import shutil
+    from pathlib import Path
+
+    from dualcross import tracking
+    from dualcross.train.data import eval_loader, load_manifest, make_dataset, source_focal
+    from dualcross.train.run import checkpoint_of, load_network, write_json
+    out_dir = Path(out_dir)
+    metrics_path = Path(metrics_path) if metrics_path else out_dir / "metrics.json"
+    cfg, experiment = current.eval, current.tracking.experiment
+    network, params, info = load_network(run_dir, cache_geometry=True, current=current)
+    tags = tracking.run_tags(stage, info["shift"], info["method"], info["profile"], info["seed"])
+    trained = {k: v for k, v in dataclasses.asdict(params).items() if k not in ("profiles", "eval", "tracking")}
+    with tracking.start_run(experiment=experiment, stage=stage, name=f"{stage}/{info['shift']}/{info['method']}",
+                            tags=tags, params={**trained, "eval": dataclasses.asdict(cfg)}) as run:
+        run.set_tags({"checkpoint": str(checkpoint_of(run_dir, info))})
+        network = network.to(memory_format=torch.channels_last)
+        manifest = load_manifest(splits_dir, info["shift"])
+        paint = info["network"] == "input_fusion"
+        classes = list(params.labels.classes)
+        splits = {"target_val": (manifest["target"], manifest["target_val"], 1,
+                                 source_focal(cache_root, manifest, params)),
+                  "source_val": (manifest["source"], manifest["source_val"], 0, None)}
+        metrics: dict = {"shift": info["shift"], "method": info["method"], "profile": info["profile"],
+                         "seed": info["seed"], "dataset": info["dataset"], "classes": classes}
+        datasets = {}
+        for name, (domain, scenes, label, focal) in splits.items():
+            if not scenes:
+                metrics[name] = None
+                continue
+            datasets[name] = make_dataset(cache_root, domain, scenes, params, train=False, label=label,
+                                          with_paint=paint, focal=focal)
+            loader = eval_loader(datasets[name], cfg.batch_size, cfg.num_workers)
+            metrics[name] = evaluate_split(network, loader, classes, params.grid, cfg.ranges_m)
+        target = datasets["target_val"]
+        if cfg.bf16:
+            loader = eval_loader(target, cfg.batch_size, cfg.num_workers)
+            bf16 = evaluate_split(network, loader, classes, params.grid, cfg.ranges_m, bf16=True)
+            metrics["target_val_bf16"] = bf16
+            metrics["bf16_iou_change"] = iou_change(metrics["target_val"], bf16)
+        first = next(iter(eval_loader(target, 1)))
+        metrics.update(measure_speed(network, first, cfg.fps_iterations))
+        header = f"{info['method']}  {info['shift']}  target val ({manifest['target']})"
+        shutil.rmtree(out_dir / "pictures", ignore_errors=True)
+        pictures = prediction_pictures(network, target, cfg.pictures, classes, out_dir / "pictures", header)
+        write_json(metrics_path, metrics)
+        run.log_metrics({k: v for k, v in metrics.items() if k not in ("seed",)})
+        run.log_artifact(metrics_path)
+        if pictures:
+            run.log_artifact(out_dir / "pictures", "pictures")
+    return metrics

@@ -1,0 +1,224 @@
+"""The one training loop: LiDAR teacher, input-fusion teacher, camera student and every baseline.
+
+A step takes one source batch and, when the method has a domain term (lambda_D1 or lambda_D2 > 0),
+one target batch. **By default they share one optimizer step**: one forward on source, one on
+target, one summed loss (:func:`dualcross.train.objective.objective`), one backward, one gradient
+clip, one Adam step. ``train.alternate`` gives the official code's alternation instead: the source
+loss is stepped, then the target's domain loss is stepped on its own (two optimizer steps per
+loop step, so a step still means one source batch). The two forwards keep BatchNorm statistics
+per domain as the official code has them; a joint forward would mix them.
+
+Progressive adaptation: the target is a list of phases (e.g. Boston -> Singapore-day for N1 steps,
+then -> all Singapore for N2 steps). The model, optimizer state and step run through; only the
+target stream changes. The learning rate and GRL coefficient are pure functions of the step over
+the whole run.
+
+Every loss part (unweighted), the total, the gradient norm, the learning rate and the GRL
+coefficient are logged every ``train.log_every`` steps as window means; a tqdm bar shows the step, losses and speed.
+Checkpoints every ``train.checkpoint_every`` steps and at the end; a run restarted with the same
+fingerprint resumes from its checkpoint and ends with the same numbers (dualcross.train.data).
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterator, Protocol
+
+import torch
+from tqdm import tqdm
+
+from dualcross.config import TrainConfig
+from dualcross.data.batch import Batch
+from dualcross.data.dataset import DriveDataset
+from dualcross.model.network import LiftSplatNet
+from dualcross.train.checkpoint import load_checkpoint, restore, save_checkpoint
+from dualcross.train.data import stream
+from dualcross.train.objective import (LossWeights, TrainedModel, add_parts, freeze_teacher,
+                                       objective, source_parts, target_parts, weighted_sum)
+from dualcross.train.schedules import grl_coefficient, learning_rate
+
+
+class StepLogger(Protocol):
+    """Where the loop's logged values go (dualcross.tracking's run, or a list in tests)."""
+
+    def resume(self, step: int) -> None: ...
+
+    def log_step(self, step: int, values: dict[str, float]) -> None: ...
+
+
+@dataclass
+class Phase:
+    """``steps`` steps against one target training set (None: a method without target)."""
+
+    name: str
+    steps: int
+    target: DriveDataset | None
+
+
+@dataclass
+class RunSetup:
+    model: TrainedModel
+    teacher: LiftSplatNet | None
+    weights: LossWeights
+    source: DriveDataset
+    phases: list[Phase]
+    batch_size: int
+    train: TrainConfig
+    seed: int
+    checkpoint: Path
+    params: dict                    # stored in the checkpoint (dataclasses.asdict of Params)
+    fingerprint: str
+    desc: str = "train"
+
+
+@dataclass
+class TrainResult:
+    steps: int
+    resumed_from: int
+    final: dict[str, float]         # the last logged window's means
+    wall_s: float
+    s_per_step: float
+    history: list[dict[str, float]] = field(default_factory=list)
+
+
+class _Window:
+    """Running sums of the logged values since the last log (kept in the checkpoint)."""
+
+    def __init__(self, sums: dict[str, float] | None = None, count: int = 0) -> None:
+        self.sums, self.count = dict(sums or {}), count
+
+    def add(self, values: dict[str, float]) -> None:
+        for key, value in values.items():
+            self.sums[key] = self.sums.get(key, 0.0) + value
+        self.count += 1
+
+    def means(self) -> dict[str, float]:
+        return {key: value / max(1, self.count) for key, value in self.sums.items()}
+
+    def state(self) -> dict:
+        return {"sums": self.sums, "count": self.count}
+
+
+def phase_at(phases: list[Phase], step: int) -> tuple[int, int]:
+    """(phase index, the phase's first step) of a 0-based step."""
+    start = 0
+    for i, phase in enumerate(phases):
+        if step < start + phase.steps:
+            return i, start
+        start += phase.steps
+    return len(phases) - 1, start - phases[-1].steps
+
+
+def _target_stream(setup: RunSetup, phase: Phase, offset: int) -> Iterator[Batch] | None:
+    if not setup.weights.uses_target:
+        return None
+    if phase.target is None:
+        raise ValueError(f"phase {phase.name!r}: the method's domain terms need a target dataset")
+    return stream(phase.target, setup.batch_size, setup.seed, offset, setup.train.num_workers)
+
+
+def _optimizer_step(setup: RunSetup, optimizer: torch.optim.Optimizer, loss: torch.Tensor) -> float:
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    norm = torch.nn.utils.clip_grad_norm_(setup.model.parameters(), setup.train.grad_clip)
+    optimizer.step()
+    return float(norm)
+
+
+def train_step(setup: RunSetup, optimizer: torch.optim.Optimizer, source: Batch,
+               target: Batch | None) -> dict[str, float]:
+    """One step (module docstring); returns the unweighted parts, the total and the grad norm."""
+    if not setup.train.alternate or target is None:
+        loss, parts = objective(setup.model, setup.teacher, source, target, setup.weights,
+                                setup.train.pos_weight)
+        _check_finite(loss, parts)
+        norm = _optimizer_step(setup, optimizer, loss)
+    else:
+        src = source_parts(setup.model, setup.teacher, source, setup.weights, setup.train.pos_weight)
+        src_loss = weighted_sum(src, setup.weights)
+        _check_finite(src_loss, src)
+        norm = _optimizer_step(setup, optimizer, src_loss)
+        tgt = target_parts(setup.model, target, setup.weights)
+        tgt_loss = weighted_sum(tgt, setup.weights)
+        _optimizer_step(setup, optimizer, tgt_loss)
+        parts = {**add_parts(src, tgt), "loss": src_loss.detach() + tgt_loss.detach()}
+    values = {key: float(value.detach()) for key, value in parts.items()}
+    values["grad_norm"] = norm
+    return values
+
+
+def _check_finite(loss: torch.Tensor, parts: dict[str, torch.Tensor]) -> None:
+    if not torch.isfinite(loss):
+        raise FloatingPointError("non-finite loss: " + ", ".join(f"{k}={float(v):.4g}" for k, v in parts.items()))
+
+
+def _resume(setup: RunSetup, optimizer: torch.optim.Optimizer) -> tuple[int, _Window]:
+    """(step to continue from, open log window) from a checkpoint of the same fingerprint."""
+    if Path(setup.checkpoint).is_file():
+        state = load_checkpoint(setup.checkpoint)
+        if state["fingerprint"] == setup.fingerprint:
+            return restore(state, setup.model, optimizer), _Window(**state["extra"].get("window", {}))
+        print(f"{setup.desc}: {setup.checkpoint} was written for other params or data; starting afresh")
+    return 0, _Window()
+
+
+def _set_schedules(setup: RunSetup, optimizer: torch.optim.Optimizer, step: int, total: int) -> dict[str, float]:
+    lr = learning_rate(step, total, setup.train.lr, setup.train.lr_schedule)
+    for group in optimizer.param_groups:
+        group["lr"] = lr
+    grl = grl_coefficient(step, total, setup.train.grl)
+    if setup.model.heads is not None:
+        setup.model.heads.set_coefficient(grl)
+    return {"lr": lr, "grl": grl}
+
+
+def train(setup: RunSetup, logger: StepLogger, stop_after: int | None = None,
+          resume: bool = True) -> TrainResult:
+    """Train to ``sum(phase.steps)`` steps, resuming from ``setup.checkpoint`` when it exists and
+    has the same fingerprint. ``stop_after`` ends (with a checkpoint) after that many steps, as
+    if the run were killed there."""
+    total, cfg = sum(p.steps for p in setup.phases), setup.train
+    optimizer = torch.optim.Adam(setup.model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    start, window = _resume(setup, optimizer) if resume else (0, _Window())
+    logger.resume(start)
+    # channels-last: ~8 % faster convolutions on CPU (oneDNN); the checkpoint loads either way.
+    setup.model.to(memory_format=torch.channels_last).train()
+    if setup.teacher is not None:
+        freeze_teacher(setup.teacher).to(memory_format=torch.channels_last)
+    source_iter = stream(setup.source, setup.batch_size, setup.seed, start, cfg.num_workers)
+    phase_index, phase_start = phase_at(setup.phases, start)
+    target_iter = _target_stream(setup, setup.phases[phase_index], start - phase_start)
+    history: list[dict[str, float]] = []
+    began, done = time.perf_counter(), start
+    bar = tqdm(total=total, initial=start, desc=setup.desc, unit="step", dynamic_ncols=True, mininterval=2.0)
+    try:
+        for step in range(start, total):
+            index, first = phase_at(setup.phases, step)
+            if index != phase_index:                         # progressive: the next target phase
+                phase_index, target_iter = index, _target_stream(setup, setup.phases[index], step - first)
+                bar.write(f"{setup.desc}: step {step}: target phase {setup.phases[index].name!r}")
+            schedules = _set_schedules(setup, optimizer, step, total)
+            target = next(target_iter) if target_iter is not None else None
+            values = train_step(setup, optimizer, next(source_iter), target)
+            window.add({**values, **schedules})
+            done = step + 1
+            bar.update(1)
+            bar.set_postfix({k: f"{v:.3g}" for k, v in values.items() if k.startswith("L") or k == "loss"},
+                            refresh=False)
+            if done % cfg.log_every == 0 or done == total:
+                history.append({"step": done, **window.means()})
+                logger.log_step(done, window.means())
+                window = _Window()
+            stopping = stop_after is not None and done >= stop_after
+            if done % cfg.checkpoint_every == 0 or done == total or stopping:
+                save_checkpoint(setup.checkpoint, setup.model, optimizer, done, setup.params,
+                                setup.fingerprint, {"window": window.state()})
+            if stopping:
+                break
+    finally:
+        bar.close()
+    wall = time.perf_counter() - began
+    return TrainResult(steps=done, resumed_from=start, final=history[-1] if history else {}, wall_s=wall,
+                       s_per_step=wall / (done - start) if done > start else math.nan, history=history)

@@ -1,0 +1,107 @@
+"""The training methods: named entries of one table, not flags (STYLE.md practice 4).
+
+A method says which network role it trains (``dualcross.model.factory.ROLES``), which frozen
+teacher it distils from, which loss terms beyond L_GT it uses (their weights are the top-level
+``lambda_*`` params; every other term has weight 0 and is never computed), whether it uses the
+wide scale augmentation and whether it adapts progressively when the shift has target phases.
+
+The entries follow the paper's tables (Sec. 4 "Baselines", Table "ablation_modules"): the DA
+baselines are cumulative, Vanilla DA = Wide-range Aug. + adversarial discriminators (11.2 in both
+tables), Depth-Supv DA adds L_dp, DualCross adds the LiDAR-Teacher's L_T. The Input-fusion
+Teacher baseline is DualCross with its teacher replaced by the input-fusion network. ``oracle`` is
+not trained: it is the LiDAR teacher evaluated on the target. Ablation variants and the
+MonoLayout/OFT baselines slot in as new rows (a new ``network`` role for the latter).
+
+Torch-free: the config validator imports this table.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+TERMS = ("T", "dp", "D1", "D2")
+"""Loss terms beyond L_GT; the weight of term X is the top-level param ``lambda_X``."""
+
+
+@dataclass(frozen=True)
+class Method:
+    name: str
+    kind: Literal["teacher", "student", "evaluate_only"]
+    network: Literal["student", "lidar_teacher", "input_fusion"]   # the network role it trains
+    terms: frozenset[str] = frozenset()      # subset of TERMS
+    teacher: str | None = None               # the teacher method whose run it distils from
+    wide_aug: bool = False                   # params.wide_aug.resize_lim instead of data.augment's
+    progressive: bool = False                # walk the shift's target phases (boston2singapore)
+    evaluates: str | None = None             # evaluate_only: the method whose run is evaluated
+    description: str = ""
+
+    @property
+    def uses_target(self) -> bool:
+        """Whether a step needs a target batch: only the domain discriminators look at it."""
+        return bool(self.terms & {"D1", "D2"})
+
+    @property
+    def needs_paint(self) -> bool:
+        """Whether source batches need the LiDAR paint channels (input-fusion network/teacher)."""
+        return self.network == "input_fusion" or self.teacher == "input_fusion"
+
+    def weights(self, params) -> dict[str, float]:
+        """{"GT": 1, "T": lambda_T or 0, ...}: the paper's weight 1 on L_GT (the official README
+        used 0.1), the top-level lambda of every term the method uses, 0 for the others."""
+        return {"GT": 1.0, **{t: float(getattr(params, f"lambda_{t}")) if t in self.terms else 0.0
+                              for t in TERMS}}
+
+    def param_keys(self) -> list[str]:
+        """The dotted params keys a training stage of this method reads (for dvc.yaml ``params``);
+        profile overrides of those sections are ``profiles.<profile>.<section>``."""
+        if self.kind == "evaluate_only":
+            return ["profile", "seed"]                       # only tags: it points at a teacher run
+        keys = ["profile", "seed", "model", "train", "data", "grid", "labels.classes", "source.dataset",
+                "tracking"]
+        keys += [f"lambda_{t}" for t in TERMS if t in self.terms]
+        return keys + (["wide_aug"] if self.wide_aug else [])
+
+
+_DA = frozenset({"D1", "D2"})
+METHODS: dict[str, Method] = {m.name: m for m in (
+    Method("lidar_teacher", "teacher", "lidar_teacher", wide_aug=True,
+           description="LiDAR-Teacher: camera features lifted with the LiDAR depth distribution; "
+                       "source only, L_GT only. Wide augmentation, because it distils on the "
+                       "students' (wide-augmented) source batches."),
+    Method("input_fusion", "teacher", "input_fusion", wide_aug=True,
+           description="Input-fusion teacher: LiDAR (x, y, z) painted into the pixels as three more "
+                       "input channels; source only, L_GT only."),
+    Method("lss", "student", "student", description="LSS, source only, the data.augment scales."),
+    Method("wide_aug", "student", "student", wide_aug=True,
+           description="LSS with the wide random-scale range (params.wide_aug)."),
+    Method("vanilla_da", "student", "student", _DA, wide_aug=True,
+           description="DA-Faster-style adversarial alignment: D1 (BEV) and D2 (image), no LiDAR."),
+    Method("depth_supv_da", "student", "student", _DA | {"dp"}, wide_aug=True,
+           description="Vanilla DA + LiDAR depth supervision L_dp."),
+    Method("input_fusion_teacher", "student", "student", _DA | {"dp", "T"}, teacher="input_fusion",
+           wide_aug=True, description="DualCross with the input-fusion teacher."),
+    Method("dualcross", "student", "student", _DA | {"dp", "T"}, teacher="lidar_teacher",
+           wide_aug=True, progressive=True,
+           description="DualCross: L_GT + L_T + L_dp + L_D1 + L_D2, progressive on mixed shifts."),
+    Method("oracle", "evaluate_only", "lidar_teacher", evaluates="lidar_teacher",
+           description="The LiDAR teacher evaluated on the target (LiDAR there too): an upper bound."),
+)}
+
+
+def get_method(name: str) -> Method:
+    """The method called ``name``; raises ValueError naming the known ones."""
+    try:
+        return METHODS[name]
+    except KeyError:
+        raise ValueError(f"unknown method {name!r}; known methods: {', '.join(sorted(METHODS))}") from None
+
+
+def main() -> int:
+    """Print every method's params keys (what dvc.yaml's ``params:`` of its stage lists)."""
+    for method in METHODS.values():
+        print(f"{method.name:22s} {method.kind:14s} {' '.join(method.param_keys())}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

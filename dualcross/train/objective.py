@@ -1,0 +1,179 @@
+"""The objective L = L_GT + lambda_T L_T + lambda_dp L_dp + lambda_D1 L_D1 + lambda_D2 L_D2.
+
+Small functions, one per term, and one weighted sum that returns every part (STYLE.md practice 8).
+A weight of 0 switches its term off *without computing it*: no teacher forward without L_T, no
+target forward without L_D1 / L_D2.
+
+* L_GT: BEV BCE on source (pos_weight from params); weight 1 as the paper (the official README
+  used 0.1).
+* L_T: L2 between the student's and the frozen teacher's BEV decoder feature on source. The
+  teacher runs in eval mode under ``no_grad`` with its parameters frozen, and never on target
+  batches (the official code did none of these, reference-code.md 9.4).
+* L_dp: depth cross-entropy of the student's depth against the LiDAR distribution on source
+  (mean over a per-class network's members).
+* L_D1 / L_D2: domain BCEs of the discriminators on the BEV decoder feature (D1) and on the
+  image encoder's neck feature (D2, one logit per camera image), each behind a GradientReversal.
+  Source is labelled 0, target 1. A term is the sum of its source and target BCEs (each a mean over
+  its batch), i.e. what the official code's source step and target step add up to.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from dualcross.data.batch import Batch
+from dualcross.losses import bev_bce, depth_ce, domain_bce, feature_l2
+from dualcross.model.discriminator import DomainDiscriminator, GradientReversal
+from dualcross.model.network import LiftSplatNet, NetOutput
+from dualcross.model.spec import ModelConfig
+
+SOURCE, TARGET = 0, 1
+
+
+@dataclass(frozen=True)
+class LossWeights:
+    """Weights of the terms; GT is 1 in every method (a field only so tests can isolate a term)."""
+
+    T: float
+    dp: float
+    D1: float
+    D2: float
+    GT: float = 1.0
+
+    @classmethod
+    def from_dict(cls, weights: dict[str, float]) -> "LossWeights":
+        return cls(**weights)
+
+    @property
+    def uses_target(self) -> bool:
+        return self.D1 > 0 or self.D2 > 0
+
+
+class DomainHeads(nn.Module):
+    """The discriminators a method trains (only those with a weight > 0) behind one shared
+    GradientReversal; its ``coefficient`` is set from the schedule before every step."""
+
+    def __init__(self, bev_channels: int, image_channels: int, hidden: int, weights: LossWeights) -> None:
+        super().__init__()
+        self.reversal = GradientReversal(1.0)
+        self.discriminators = nn.ModuleDict()
+        if weights.D1 > 0:
+            self.discriminators["D1"] = DomainDiscriminator(bev_channels, hidden)
+        if weights.D2 > 0:
+            self.discriminators["D2"] = DomainDiscriminator(image_channels, hidden)
+
+    def set_coefficient(self, coefficient: float) -> None:
+        self.reversal.coefficient = float(coefficient)
+
+    def logits(self, name: str, output: NetOutput) -> torch.Tensor:
+        """(B,) BEV-feature logits for D1, (B*N,) per-camera-image logits for D2."""
+        feature = output.bev_feature if name == "D1" else output.image_feature
+        return self.discriminators[name](self.reversal(feature))
+
+
+class TrainedModel(nn.Module):
+    """What one run optimises and checkpoints: the network plus its domain heads (if any)."""
+
+    def __init__(self, network: LiftSplatNet, heads: DomainHeads | None) -> None:
+        super().__init__()
+        self.network = network
+        self.heads = heads
+
+
+def build_heads(network: LiftSplatNet, cfg: ModelConfig, weights: LossWeights) -> DomainHeads | None:
+    """Domain heads sized for ``network``'s features (a per-class network concatenates its
+    members' features), or None when no D term is on."""
+    if not weights.uses_target:
+        return None
+    members = len(network.members)
+    bev = members * network.members[0].decoder.feature_channels
+    return DomainHeads(bev, members * cfg.neck_channels, cfg.discriminator_hidden, weights)
+
+
+# --------------------------------------------------------------------------------------------
+# The terms
+# --------------------------------------------------------------------------------------------
+
+def gt_term(output: NetOutput, batch: Batch, pos_weight: float) -> torch.Tensor:
+    return bev_bce(output.logits.float(), batch.bev, batch.bev_valid, pos_weight)
+
+
+def teacher_term(output: NetOutput, teacher: LiftSplatNet, batch: Batch) -> torch.Tensor:
+    """L_T against the frozen teacher run on the same (source) batch."""
+    assert not teacher.training and not any(p.requires_grad for p in teacher.parameters()), \
+        "the teacher must be frozen (freeze_teacher) before distilling"
+    with torch.no_grad():
+        target = teacher(batch).bev_feature
+    return feature_l2(output.bev_feature.float(), target.float())
+
+
+def depth_term(output: NetOutput, batch: Batch) -> torch.Tensor:
+    members = output.member_depth_logits()
+    return sum(depth_ce(d.float(), batch.depth_gt, batch.depth_valid) for d in members) / len(members)
+
+
+def domain_term(heads: DomainHeads, name: str, output: NetOutput, domain: int) -> torch.Tensor:
+    logits = heads.logits(name, output)
+    return domain_bce(logits.float(), domain)
+
+
+def freeze_teacher(teacher: LiftSplatNet) -> LiftSplatNet:
+    teacher.eval()
+    teacher.requires_grad_(False)
+    return teacher
+
+
+# --------------------------------------------------------------------------------------------
+# The weighted sum
+# --------------------------------------------------------------------------------------------
+
+def source_parts(model: TrainedModel, teacher: LiftSplatNet | None, batch: Batch, weights: LossWeights,
+                 pos_weight: float) -> dict[str, torch.Tensor]:
+    """Unweighted terms on a source batch: L_GT, and L_T, L_dp, the source halves of L_D1/L_D2
+    where their weight is > 0."""
+    output = model.network(batch)
+    parts = {"L_GT": gt_term(output, batch, pos_weight)}
+    if weights.T > 0:
+        assert teacher is not None, "lambda_T > 0 needs a teacher"
+        parts["L_T"] = teacher_term(output, teacher, batch)
+    if weights.dp > 0:
+        parts["L_dp"] = depth_term(output, batch)
+    for name in ("D1", "D2"):
+        if getattr(weights, name) > 0:
+            parts[f"L_{name}"] = domain_term(model.heads, name, output, SOURCE)
+    return parts
+
+
+def target_parts(model: TrainedModel, batch: Batch, weights: LossWeights) -> dict[str, torch.Tensor]:
+    """The target halves of L_D1/L_D2. Reads only images and calibration: never the target's
+    labels or LiDAR, and no teacher."""
+    output = model.network(batch)
+    return {f"L_{name}": domain_term(model.heads, name, output, TARGET)
+            for name in ("D1", "D2") if getattr(weights, name) > 0}
+
+
+def weighted_sum(parts: dict[str, torch.Tensor], weights: LossWeights) -> torch.Tensor:
+    return sum(getattr(weights, key[2:]) * value for key, value in parts.items())
+
+
+def add_parts(*groups: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """Sum parts with the same name (a D term's source and target halves)."""
+    out: dict[str, torch.Tensor] = {}
+    for group in groups:
+        for key, value in group.items():
+            out[key] = out[key] + value if key in out else value
+    return out
+
+
+def objective(model: TrainedModel, teacher: LiftSplatNet | None, source: Batch, target: Batch | None,
+              weights: LossWeights, pos_weight: float) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    """The loss of one step (one source and, when a D term is on, one target batch) and every
+    unweighted part, ``parts["loss"]`` being the weighted sum."""
+    parts = source_parts(model, teacher, source, weights, pos_weight)
+    if weights.uses_target:
+        assert target is not None, "lambda_D1 / lambda_D2 > 0 need a target batch"
+        parts = add_parts(parts, target_parts(model, target, weights))
+    loss = weighted_sum(parts, weights)
+    return loss, {**parts, "loss": loss}

@@ -1,0 +1,64 @@
+"""Stage `student`: train a method on a shift (source labels + LiDAR, target images only).
+
+The teacher a method distils from (``dualcross``: the LiDAR teacher, ``input_fusion_teacher``:
+the input-fusion teacher) and the one ``oracle`` evaluates (nothing is trained: the folder gets a
+run.json pointing at the LiDAR teacher's checkpoint) is ``--teacher <run folder>``, or
+``--teachers <folder>`` holding ``<shift>-<teacher method>`` run folders (stage teacher).
+``--objective`` is the method's objective file (stage objective); without it the weights come
+from the top-level ``lambda_*`` params. Writes ``<out>/checkpoint.pt``, ``<out>/run.json``, the
+per-step losses (``--losses``, default ``<out>/losses.csv``) and the training summary
+(``--train-metrics``, default ``<out>/train_metrics.json``)."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from dualcross.config import load
+from dualcross.train.methods import METHODS, get_method
+from dualcross.train.run import execute, read_objective
+
+STUDENTS = sorted(name for name, m in METHODS.items() if m.kind != "teacher")
+
+
+def teacher_folder(args) -> Path | None:
+    method = get_method(args.method)
+    needed = method.teacher or method.evaluates
+    if needed is None:
+        return None
+    if args.teacher:
+        return Path(args.teacher)
+    if args.teachers:
+        return Path(args.teachers) / f"{args.shift}-{needed}"
+    raise ValueError(f"method {method.name!r} needs its {needed!r} run: pass --teacher or --teachers")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--params", default="params.yaml")
+    ap.add_argument("--splits", required=True, help="split manifests folder (stage split)")
+    ap.add_argument("--cache", required=True, help="depth-GT cache folder (stage depth_gt)")
+    ap.add_argument("--shift", required=True)
+    ap.add_argument("--method", required=True, choices=STUDENTS)
+    ap.add_argument("--teacher", default=None, help="the teacher's run folder")
+    ap.add_argument("--teachers", default=None, help="folder of <shift>-<teacher method> run folders")
+    ap.add_argument("--objective", default=None, help="the method's objective JSON (stage objective)")
+    ap.add_argument("--out", required=True, help="run folder")
+    ap.add_argument("--losses", default=None, help="per-step CSV (default <out>/losses.csv)")
+    ap.add_argument("--train-metrics", default=None, help="summary JSON (default <out>/train_metrics.json)")
+    ap.add_argument("--no-resume", action="store_true", help="ignore an existing checkpoint")
+    ap.add_argument("--stop-after", type=int, default=None, help=argparse.SUPPRESS)   # tests: a kill
+    args = ap.parse_args(argv)
+    params = load(args.params)
+    weights = read_objective(Path(args.objective), args.method) if args.objective else None
+    execute(params, args.method, args.shift, Path(args.splits), Path(args.cache), Path(args.out),
+            teacher_folder(args), stage="student", resume=not args.no_resume, stop_after=args.stop_after,
+            weights=weights, losses=args.losses, train_metrics=args.train_metrics)
+    if args.losses and not Path(args.losses).exists():
+        # an evaluate-only method (oracle) trains nothing; its declared curve is empty
+        Path(args.losses).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.losses).write_text("step,loss\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
