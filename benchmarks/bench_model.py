@@ -198,7 +198,8 @@ def run_setting(setting: Setting, paths: list[str], iters: int) -> None:
             for c in columns))
     for path in paths[1:]:
         diff = (logits[path] - logits["naive"]).abs().max().item()
-        print(f"   {path}: max |logits - naive| = {diff:.3g} (max |logit| {logits['naive'].abs().max().item():.3g})")
+        scale = logits["naive"].abs().max().item()
+        print(f"   {path}: max |logits - naive| = {diff:.3g}, {diff / scale:.2%} of max |logit| {scale:.3g}")
     for path in paths[1:]:
         per_sample = {c: rows[path][c].seconds / (1 if c == "inference" else int(c.split("@")[1])) for c in columns}
         print(f"   {path} per sample: " + ", ".join(f"{c} {v * 1e3:.1f} ms" for c, v in per_sample.items()))

@@ -343,6 +343,12 @@ class Params:
         for i, method in enumerate(self.methods):
             if method not in METHODS:
                 problems.append(f"methods[{i}]: unknown method {method!r}; known: {sorted(METHODS)}")
+            elif METHODS[method].kind == "teacher":
+                problems.append(f"methods[{i}]: {method!r} is a teacher (stage teacher trains it); "
+                                f"list the methods whose students to train and evaluate")
+        if self.source.dataset == "synthetic" and self.depth_gt.nsweeps > self.world.sweeps_per_keyframe + 1:
+            problems.append(f"depth_gt.nsweeps: {self.depth_gt.nsweeps} sweeps need world.sweeps_per_keyframe "
+                            f">= {self.depth_gt.nsweeps - 1}, got {self.world.sweeps_per_keyframe}")
         return problems
 
 

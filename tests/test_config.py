@@ -94,3 +94,13 @@ def test_cli_validates_without_running(tmp_path):
 def test_missing_file_is_named(tmp_path):
     with pytest.raises(ConfigError, match="no such params file"):
         load(tmp_path / "nope.yaml")
+
+
+def test_cross_section_checks():
+    r = raw()
+    r["methods"] = ["lss", "lidar_teacher"]
+    r["depth_gt"]["nsweeps"] = 5
+    r["world"]["sweeps_per_keyframe"] = 2
+    found = problems(r)
+    assert any(p.startswith("methods[1]: 'lidar_teacher' is a teacher") for p in found)
+    assert any(p.startswith("depth_gt.nsweeps: 5 sweeps need world.sweeps_per_keyframe >= 4") for p in found)

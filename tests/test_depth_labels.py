@@ -93,7 +93,6 @@ def test_label_rasterization_cells():
 
 def test_dataset_batch(smoke_world):
     params = load(smoke_world.params)
-    cache = Cache(smoke_world.cache / "nuscenes")
     ds = DriveDataset(cache, list(range(len(cache.samples))), params.data, params.grid,
                       DatasetOptions(train=True, domain=1, seed=5, with_paint=True))
     b = collate([ds[0], ds[1]])
@@ -124,3 +123,26 @@ def test_fov_matching_scales_target_to_source_focal(smoke_world):
     aug = draw_aug(cam["width"], cam["height"], params.data.final_dim, params.data.augment, False,
                    np.random.default_rng(0), ds.fov_scale(cam))
     assert cam["intrinsic"][0][0] * aug.A[0, 0] == pytest.approx(ref[cam["channel"]])
+
+
+def test_missing_table_and_file_errors_name_the_file(tmp_path, smoke_world):
+    import shutil
+    from dualcross.data.devkit import DataError, DriveData
+    from dualcross.world.generate import NUSCENES_VERSION
+    root = tmp_path / "nus"
+    shutil.copytree(smoke_world.world / "nuscenes" / NUSCENES_VERSION, root / NUSCENES_VERSION)
+    (root / NUSCENES_VERSION / "ego_pose.json").unlink()
+    with pytest.raises(DataError, match="ego_pose.json is missing"):
+        DriveData("nuscenes", root, NUSCENES_VERSION)
+    data = DriveData("nuscenes", smoke_world.world / "nuscenes", NUSCENES_VERSION)
+    with pytest.raises(DataError, match="no_such.jpg is missing"):
+        data.path("samples/CAM_FRONT/no_such.jpg")
+    with pytest.raises(FileNotFoundError, match="labels.npz is missing"):
+        Cache(_copy_without(smoke_world.cache / "nuscenes", tmp_path / "c", "labels.npz"))
+
+
+def _copy_without(src, dst, name):
+    import shutil
+    shutil.copytree(src, dst)
+    (dst / name).unlink()
+    return dst

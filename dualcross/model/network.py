@@ -111,8 +111,9 @@ class LiftSplatMember(nn.Module):
             depth = depth_logits.softmax(dim=1)                               # (B*N, D, fH, fW)
             depth_logits = depth_logits.unflatten(0, (batch_size, cams))      # (B, N, D, fH, fW)
         else:
-            assert batch.depth_gt.shape[2] == self.depth_bins, \
-                f"depth_gt {tuple(batch.depth_gt.shape)} has not {self.depth_bins} depth bins"
+            expected = (batch_size, cams, self.depth_bins, *context.shape[-2:])
+            assert tuple(batch.depth_gt.shape) == expected, \
+                f"depth_gt {tuple(batch.depth_gt.shape)}: expected (B, N, D, fH, fW) = {expected}"
             depth = batch.depth_gt.flatten(0, 1)                              # (B*N, D, fH, fW)
         # Outer product depth (x) context, built directly in the pooling layout.
         context = context.permute(0, 2, 3, 1).unsqueeze(1)                    # (B*N, 1, fH, fW, C)
