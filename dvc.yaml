@@ -10,6 +10,7 @@ stages:
     cmd: python -m stages.world --params params.yaml --out data/world
     deps:
       - stages/world.py
+      - dualcross/config.py
       - dualcross/world
       - dualcross/data/sources.py
     params:
@@ -23,6 +24,7 @@ stages:
     cmd: python -m stages.split --params params.yaml --world data/world --out data/splits
     deps:
       - stages/split.py
+      - dualcross/config.py
       - dualcross/data/splits.py
       - dualcross/data/devkit.py
       - dualcross/data/sources.py
@@ -38,6 +40,7 @@ stages:
     cmd: python -m stages.depth_gt --params params.yaml --world data/world --splits data/splits --out data/cache
     deps:
       - stages/depth_gt.py
+      - dualcross/config.py
       - dualcross/data/cache.py
       - dualcross/data/labels.py
       - dualcross/data/devkit.py
@@ -57,6 +60,7 @@ stages:
     cmd: python -m stages.sheets --params params.yaml --world data/world --cache data/cache --out reports/world
     deps:
       - stages/sheets.py
+      - dualcross/config.py
       - dualcross/data/worldstats.py
       - dualcross/viz.py
       - data/world
@@ -75,6 +79,7 @@ stages:
       cmd: python -m stages.objective --params params.yaml --method ${item} --out data/objective/${item}.json
       deps:
         - stages/objective.py
+        - dualcross/config.py
         - dualcross/train/methods.py
       params:
         - lambda_T
@@ -95,6 +100,8 @@ stages:
       --losses data/plots/teacher/${item.shift}-${item.kind}.csv
     deps:
       - stages/teacher.py
+      - dualcross/config.py
+      - dualcross/geometry.py
       - dualcross/train
       - dualcross/model
       - dualcross/losses.py
@@ -117,7 +124,9 @@ stages:
       - profiles.${profile}.data
       - profiles.${profile}.grid
     outs:
-      - data/teacher/${item.shift}-${item.kind}
+      # persist: a killed `dvc repro` resumes from the checkpoint (which carries a params fingerprint)
+      - data/teacher/${item.shift}-${item.kind}:
+          persist: true
     plots:
       - data/plots/teacher/${item.shift}-${item.kind}.csv:
           cache: false
@@ -135,6 +144,8 @@ stages:
       --losses data/plots/student/${item.shift}-${item.method}.csv
     deps:
       - stages/student.py
+      - dualcross/config.py
+      - dualcross/geometry.py
       - dualcross/train
       - dualcross/model
       - dualcross/losses.py
@@ -160,7 +171,8 @@ stages:
       - profiles.${profile}.data
       - profiles.${profile}.grid
     outs:
-      - data/student/${item.shift}-${item.method}
+      - data/student/${item.shift}-${item.method}:
+          persist: true
     plots:
       - data/plots/student/${item.shift}-${item.method}.csv:
           cache: false
@@ -176,7 +188,11 @@ stages:
       --model data/student/${item.shift}-${item.method} --out data/eval/${item.shift}-${item.method}
     deps:
       - stages/evaluate.py
+      - dualcross/config.py
+      - dualcross/geometry.py
       - dualcross/evaluate.py
+      - dualcross/train
+      - dualcross/tracking.py
       - dualcross/model
       - dualcross/data
       - dualcross/viz.py
@@ -197,6 +213,7 @@ stages:
     cmd: python -m stages.report --params params.yaml --eval data/eval --out reports
     deps:
       - stages/report.py
+      - dualcross/config.py
       - dualcross/report
       - data/eval
     params:

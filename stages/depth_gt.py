@@ -35,6 +35,9 @@ def main(argv: list[str] | None = None) -> int:
     scenes = needed_scenes(Path(args.splits))
     summary = {}
     for kind, data in open_datasets(Path(args.world)).items():
+        if not scenes & {s.name for s in data.scenes()}:
+            print(f"depth_gt: no configured shift uses {kind}; no cache for it")
+            continue
         summary[kind] = build_cache(data, scenes, Path(args.out) / kind, params.grid, params.labels, params.depth_gt)
     Path(args.out, "summary.json").write_text(json.dumps(summary, indent=1))
     print(json.dumps(summary, indent=1))

@@ -93,6 +93,7 @@ def test_label_rasterization_cells():
 
 def test_dataset_batch(smoke_world):
     params = load(smoke_world.params)
+    cache = Cache(smoke_world.cache / "nuscenes")
     ds = DriveDataset(cache, list(range(len(cache.samples))), params.data, params.grid,
                       DatasetOptions(train=True, domain=1, seed=5, with_paint=True))
     b = collate([ds[0], ds[1]])

@@ -22,7 +22,7 @@ import numpy as np
 from tqdm import tqdm
 
 from dualcross.config import DepthGTConfig, GridConfig, LabelConfig
-from dualcross.data.devkit import DriveData
+from dualcross.data.devkit import CAMERAS, DriveData
 from dualcross.data.labels import bev_labels
 from dualcross.geometry import invert, project
 
@@ -78,10 +78,10 @@ def build_cache(data: DriveData, scene_names: set[str] | None, out: Path, grid: 
     # float16 halves the cache: u, v keep 1/4 px up to 1024 px and depth 3 cm up to 64 m
     points = np.concatenate(chunks).astype(np.float16) if chunks else np.zeros((0, 3), np.float16)
     np.save(out / "points.npy", points)
-    np.save(out / "offsets.npy", np.asarray(offsets, np.int64).reshape(len(records), -1))
+    np.save(out / "offsets.npy", np.asarray(offsets, np.int64).reshape(len(records), len(CAMERAS) + 1))
     shape = (len(labels.classes),) + tuple(int(round((b[1] - b[0]) / b[2])) for b in (grid.xbound, grid.ybound))
     np.savez(out / "labels.npz", bits=np.asarray(bits).reshape((len(records),) + shape[:2] + (-1,)),
-             valid=np.asarray(valid, bool).reshape(len(records), -1), shape=np.asarray(shape))
+             valid=np.asarray(valid, bool).reshape(len(records), len(labels.classes)), shape=np.asarray(shape))
     index = {"dataset": data.kind, "root": str(data.root), "classes": list(labels.classes),
              "samples": [asdict(r) for r in records]}
     (out / "index.json").write_text(json.dumps(index))
