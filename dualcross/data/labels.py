@@ -31,26 +31,25 @@ def _grid(grid: GridConfig) -> BevGrid:
     return BevGrid(grid.xbound, grid.ybound, grid.zbound)
 
 
-def _polygons(geoms) -> list:
+def _flatten(geoms, kind: str) -> list:
+    """The non-empty parts of type ``kind`` ('Polygon' or 'LineString') of shapely geometries,
+    from inside Multi* and GeometryCollections (what patch clipping returns)."""
     out = []
     for g in geoms:
-        for part in getattr(g, "geoms", [g]):
-            if part.geom_type == "Polygon" and not part.is_empty:
-                out.append(part)
-            elif part.geom_type in ("MultiPolygon", "GeometryCollection"):
-                out += _polygons([part])
+        if g.geom_type == kind:
+            if not g.is_empty:
+                out.append(g)
+        elif hasattr(g, "geoms"):
+            out += _flatten(g.geoms, kind)
     return out
+
+
+def _polygons(geoms) -> list:
+    return _flatten(geoms, "Polygon")
 
 
 def _lines(geoms) -> list:
-    out = []
-    for g in geoms:
-        for part in getattr(g, "geoms", [g]):
-            if part.geom_type == "LineString" and not part.is_empty:
-                out.append(part)
-            elif part.geom_type in ("MultiLineString", "GeometryCollection"):
-                out += _lines([part])
-    return out
+    return _flatten(geoms, "LineString")
 
 
 def _centres(grid: BevGrid) -> tuple[np.ndarray, np.ndarray]:
