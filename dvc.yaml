@@ -1,5 +1,7 @@
 # The DAG: synthetic world -> split -> depth-GT cache (-> contact sheets) -> teacher -> student ->
-# evaluate -> report. Paths live here; hyperparameters in params.yaml.
+# evaluate -> report. Paths live here; hyperparameters in params.yaml. Metrics (metrics/, reports/)
+# and training curves (plots/) live outside the git-ignored data/ so that git versions them and
+# `dvc exp show` / `dvc plots diff` can compare revisions.
 # Each stage depends on the library code it runs and on exactly the params it reads; profile
 # overrides are tracked per section (profiles.<profile>.<section>).
 vars:
@@ -97,7 +99,7 @@ stages:
     cmd: >-
       python -m stages.teacher --params params.yaml --splits data/splits --cache data/cache
       --shift ${item.shift} --method ${item.kind} --out data/teacher/${item.shift}-${item.kind}
-      --losses data/plots/teacher/${item.shift}-${item.kind}.csv
+      --losses plots/teacher/${item.shift}-${item.kind}.csv
     deps:
       - stages/teacher.py
       - dualcross/config.py
@@ -128,7 +130,7 @@ stages:
       - data/teacher/${item.shift}-${item.kind}:
           persist: true
     plots:
-      - data/plots/teacher/${item.shift}-${item.kind}.csv:
+      - plots/teacher/${item.shift}-${item.kind}.csv:
           cache: false
           x: step
           y: loss
@@ -141,7 +143,7 @@ stages:
       python -m stages.student --params params.yaml --splits data/splits --cache data/cache
       --shift ${item.shift} --method ${item.method} --objective data/objective/${item.method}.json
       --teachers data/teacher --out data/student/${item.shift}-${item.method}
-      --losses data/plots/student/${item.shift}-${item.method}.csv
+      --losses plots/student/${item.shift}-${item.method}.csv
     deps:
       - stages/student.py
       - dualcross/config.py
@@ -174,7 +176,7 @@ stages:
       - data/student/${item.shift}-${item.method}:
           persist: true
     plots:
-      - data/plots/student/${item.shift}-${item.method}.csv:
+      - plots/student/${item.shift}-${item.method}.csv:
           cache: false
           x: step
           y: loss
@@ -186,6 +188,7 @@ stages:
     cmd: >-
       python -m stages.evaluate --params params.yaml --splits data/splits --cache data/cache
       --model data/student/${item.shift}-${item.method} --out data/eval/${item.shift}-${item.method}
+      --metrics metrics/eval/${item.shift}-${item.method}.json
     deps:
       - stages/evaluate.py
       - dualcross/config.py
@@ -206,16 +209,16 @@ stages:
     outs:
       - data/eval/${item.shift}-${item.method}/pictures
     metrics:
-      - data/eval/${item.shift}-${item.method}/metrics.json:
+      - metrics/eval/${item.shift}-${item.method}.json:
           cache: false
 
   report:
-    cmd: python -m stages.report --params params.yaml --eval data/eval --out reports
+    cmd: python -m stages.report --params params.yaml --eval metrics/eval --out reports
     deps:
       - stages/report.py
       - dualcross/config.py
       - dualcross/report
-      - data/eval
+      - metrics/eval
     params:
       - shifts
       - methods

@@ -12,11 +12,11 @@ from dualcross.report.results import write_report
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--params", default="params.yaml")
-    ap.add_argument("--eval", required=True, help="folder of evaluate stage outputs (<shift>-<method>/)")
+    ap.add_argument("--eval", required=True, help="folder of evaluation metrics (<shift>-<method>.json)")
     ap.add_argument("--out", required=True)
     args = ap.parse_args(argv)
     params = load(args.params)
-    files = [Path(args.eval) / f"{s}-{m}" / "metrics.json" for s in params.shifts for m in params.methods]
+    files = [Path(args.eval) / f"{s}-{m}.json" for s in params.shifts for m in params.methods]
     records = write_report(files, Path(args.out))
     print(f"report: {len(records)} records from {len(files)} evaluations -> {args.out}/results.json, tables.md")
     return 0
