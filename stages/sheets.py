@@ -7,7 +7,6 @@ import json
 from pathlib import Path
 
 import cv2
-import numpy as np
 
 from dualcross.config import load
 from dualcross.data.cache import Cache

@@ -10,7 +10,7 @@ from dualcross.data.cache import Cache, project_to_cameras
 from dualcross.data.dataset import DatasetOptions, DriveDataset, collate
 from dualcross.data.devkit import CameraRecord
 from dualcross.data.labels import draw_lines, fill_polygons
-from dualcross.geometry import BevGrid, depth_bin, project, scale_intrinsic
+from dualcross.geometry import BevGrid, depth_bin
 from dualcross.world.rigs import make_rig
 
 DB = (4.0, 45.0, 1.0)

@@ -13,12 +13,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from dualcross.geometry import invert, transform_matrix, yaw_quaternion
+from dualcross.geometry import transform_matrix, yaw_quaternion
 from dualcross.world.camera import Lighting, camera_rays, finish, pixel_directions, render
 from dualcross.world.lidar import sweep
-from dualcross.world.raycast import LAMP, VEHICLE, Boxes
+from dualcross.world.raycast import VEHICLE, Boxes
 from dualcross.world.rigs import CAMERAS, Rig
-from dualcross.world.scene import PEDESTRIAN_CATEGORY, Scene
+from dualcross.world.scene import Scene
 from dualcross.world.scenery import Scenery
 from dualcross.world.tables import TableBuilder, token, visibility_token
 

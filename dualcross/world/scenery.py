@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from shapely import ops
-from shapely.geometry import LineString, Polygon
+from shapely.geometry import LineString
 
 from dualcross.world.raycast import BUILDING, CANOPY, LAMP, POLE, TRUNK, Boxes
 from dualcross.world.roads import RoadNetwork
