@@ -120,7 +120,3 @@ LYFT_CITY = replace(
     building_height=(5.0, 14.0), building_gap=(6.0, 16.0), tree_probability=0.55,
     asphalt_rgb=(0.36, 0.35, 0.34), ground_rgb=(0.50, 0.48, 0.30), sky_rgb=(0.55, 0.70, 0.92),
 )
-
-
-def rgb_array(rgbs) -> np.ndarray:
-    return np.asarray(rgbs, dtype=np.float32)
