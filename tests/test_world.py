@@ -143,3 +143,16 @@ def test_same_seed_same_world(tmp_path, smoke_world):
     assert json.dumps(a["records"]) == json.dumps(b["records"])
     img = a["records"]["sample_data"][0]["filename"]
     assert (tmp_path / "a" / "nuscenes" / img).read_bytes() == (tmp_path / "b" / "nuscenes" / img).read_bytes()
+
+
+def test_descriptions_follow_the_scene(smoke_world, nusc):
+    """Keywords come only from the domain; the other phrases describe what the scene holds."""
+    params = load(smoke_world.params)
+    for scene in nusc.scene:
+        job = next(j for j in gen.plan_jobs(params.world) if j.name == scene["name"])
+        d = scene["description"].lower()
+        assert ("night" in d) == (job.night > 0) and ("rain" in d) == (job.rain > 0)
+        if "parked cars" in d or "bus" in d or "truck" in d:
+            _, _, world_scene = _rebuild(smoke_world, scene["name"])
+            cats = {m.category for m in world_scene.movers}
+            assert ("bus" not in d or "vehicle.bus.rigid" in cats) and ("truck" not in d or cats & {"vehicle.truck", "vehicle.trailer"})

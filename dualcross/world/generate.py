@@ -20,6 +20,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from shapely.geometry import Point
 from shapely.geometry import box as shapely_box
 from tqdm import tqdm
 
@@ -36,8 +37,7 @@ from dualcross.world.tables import TableBuilder, token
 
 NUSCENES_VERSION = "v1.0-synthetic"
 LYFT_LOCATION_MAP = "maps/map_raster_palo_alto.png"
-_PHRASES = ("parked cars", "peds on sidewalk", "bus stop", "cyclist", "big street", "narrow street",
-            "intersection", "construction zone", "truck", "following car", "oncoming traffic")
+_NEAR_M = 40.0            # objects this close to the ego's mid-scene position count for the description
 
 _SCENERY: dict[str, Scenery] = {}      # filled before the worker pool forks
 
@@ -99,15 +99,25 @@ def _write_lyft_raster(net: RoadNetwork, path: Path, res: float = 0.1):
     cv2.imwrite(str(path), mask)
 
 
-def _describe(rng: np.random.Generator, night: bool, rain: bool, stopped: bool) -> str:
-    words = []
-    if night:
-        words.append("Night")
-    if rain:
-        words.append("Rain" if not words else "rain")
-    if stopped:
-        words.append("wait at intersection")
-    words += list(rng.choice(_PHRASES, size=2, replace=False))
+def _describe(scene: Scene, net: RoadNetwork, night: bool, rain: bool, rng: np.random.Generator) -> str:
+    """A nuScenes-style description from what the scene holds (and the night/rain keywords)."""
+    centre, _ = scene.ego_pose(scene.duration / 2)
+    near = [m for m in scene.movers if np.linalg.norm(m.pose(scene.duration / 2)[0] - centre) < _NEAR_M]
+    facts = {
+        "parked cars": sum(m.parked and m.category.startswith("vehicle") for m in near) >= 2,
+        "peds on sidewalk": any(m.category.startswith("human") for m in near),
+        "bus": any(m.category.startswith("vehicle.bus") for m in near),
+        "truck": any(m.category in ("vehicle.truck", "vehicle.trailer") for m in near),
+        "cyclist": any(m.category == "vehicle.bicycle" for m in near),
+        "intersection": any(p.distance(Point(*centre)) < _NEAR_M for p in net.intersections),
+    }
+    lanes = next((s.lanes_per_direction for s in net.segments if s.polygon.distance(Point(*centre)) < 1.0), 1)
+    facts["big street" if lanes >= 2 else "narrow street"] = True
+    words = (["Night"] if night else []) + (["rain" if night else "Rain"] if rain else [])
+    if scene.ego.speed == 0:
+        words.append("wait at intersection" if facts.pop("intersection") else "waiting")
+    present = [name for name, yes in facts.items() if yes]
+    words += list(rng.choice(present, size=min(3, len(present)), replace=False)) if present else []
     text = ", ".join(words)
     return text[0].upper() + text[1:]
 
@@ -149,7 +159,7 @@ def _run_job(args):
     scenery = _SCENERY[job.location]
     scene, rng = scene_of(job, cfg, scenery)
     rig = make_rig(job.dataset, cfg.image_scale, cfg.lidar_azimuth_step_deg, cfg.rig.severity)
-    desc = _describe(rng, job.night > 0, job.rain > 0, scene.ego.speed == 0) if job.dataset == "nuscenes" else ""
+    desc = _describe(scene, scenery.network, job.night > 0, job.rain > 0, rng) if job.dataset == "nuscenes" else ""
     job = SceneJob(**{**asdict(job), "description": desc})
     tables = TableBuilder(job.dataset, "world")
     out = render_scene(job, scene, scenery, rig, cfg.samples_per_scene, cfg.sweeps_per_keyframe,
