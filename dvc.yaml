@@ -102,6 +102,7 @@ stages:
       --losses plots/teacher/${item.shift}-${item.kind}.csv
     deps:
       - stages/teacher.py
+      - stages/__init__.py
       - dualcross/config.py
       - dualcross/geometry.py
       - dualcross/train
@@ -146,6 +147,7 @@ stages:
       --losses plots/student/${item.shift}-${item.method}.csv
     deps:
       - stages/student.py
+      - stages/__init__.py
       - dualcross/config.py
       - dualcross/geometry.py
       - dualcross/train

@@ -14,6 +14,7 @@ import argparse
 from pathlib import Path
 
 from dualcross.config import load
+from stages import add_run_arguments
 from dualcross.train.methods import METHODS, get_method
 from dualcross.train.run import execute, read_objective
 
@@ -34,19 +35,11 @@ def teacher_folder(args) -> Path | None:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--params", default="params.yaml")
-    ap.add_argument("--splits", required=True, help="split manifests folder (stage split)")
-    ap.add_argument("--cache", required=True, help="depth-GT cache folder (stage depth_gt)")
-    ap.add_argument("--shift", required=True)
+    add_run_arguments(ap)
     ap.add_argument("--method", required=True, choices=STUDENTS)
     ap.add_argument("--teacher", default=None, help="the teacher's run folder")
     ap.add_argument("--teachers", default=None, help="folder of <shift>-<teacher method> run folders")
     ap.add_argument("--objective", default=None, help="the method's objective JSON (stage objective)")
-    ap.add_argument("--out", required=True, help="run folder")
-    ap.add_argument("--losses", default=None, help="per-step CSV (default <out>/losses.csv)")
-    ap.add_argument("--train-metrics", default=None, help="summary JSON (default <out>/train_metrics.json)")
-    ap.add_argument("--no-resume", action="store_true", help="ignore an existing checkpoint")
-    ap.add_argument("--stop-after", type=int, default=None, help=argparse.SUPPRESS)   # tests: a kill
     args = ap.parse_args(argv)
     params = load(args.params)
     weights = read_objective(Path(args.objective), args.method) if args.objective else None

@@ -11,6 +11,7 @@ import argparse
 from pathlib import Path
 
 from dualcross.config import load
+from stages import add_run_arguments
 from dualcross.train.methods import METHODS
 from dualcross.train.run import execute
 
@@ -19,16 +20,8 @@ TEACHERS = sorted(name for name, m in METHODS.items() if m.kind == "teacher")
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--params", default="params.yaml")
-    ap.add_argument("--splits", required=True, help="split manifests folder (stage split)")
-    ap.add_argument("--cache", required=True, help="depth-GT cache folder (stage depth_gt)")
-    ap.add_argument("--shift", required=True)
+    add_run_arguments(ap)
     ap.add_argument("--method", default="lidar_teacher", choices=TEACHERS)
-    ap.add_argument("--out", required=True, help="run folder")
-    ap.add_argument("--losses", default=None, help="per-step CSV (default <out>/losses.csv)")
-    ap.add_argument("--train-metrics", default=None, help="summary JSON (default <out>/train_metrics.json)")
-    ap.add_argument("--no-resume", action="store_true", help="ignore an existing checkpoint")
-    ap.add_argument("--stop-after", type=int, default=None, help=argparse.SUPPRESS)   # tests: a kill
     args = ap.parse_args(argv)
     params = load(args.params)
     execute(params, args.method, args.shift, Path(args.splits), Path(args.cache), Path(args.out), None,

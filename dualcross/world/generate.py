@@ -201,9 +201,10 @@ def generate(cfg: WorldConfig, out: Path, workers: int = 2) -> dict:
         for loc, logs in logs_by_loc.items():
             net = _SCENERY[loc].network
             if ds == "nuscenes":
-                write_map_expansion(map_geometry(net), root)
+                geometry = map_geometry(net)
+                write_map_expansion(geometry, root)
                 filename = map_png_name(loc)
-                write_map_png(map_geometry(net), root)
+                write_map_png(geometry, root)
             else:
                 filename = LYFT_LOCATION_MAP
                 _write_lyft_raster(net, root / filename)
