@@ -14,7 +14,7 @@ lambda_D1: 0.1
 lambda_D2: 0.01
 
 # The domain shifts to build (and later train and evaluate).
-shifts: [day2night, dry2rain, boston2singapore, nuscenes2lyft, lyft2nuscenes]
+shifts: [day2night, dry2rain, boston2singapore, nuscenes2lyft]   # also: lyft2nuscenes
 
 # Where data comes from. `synthetic` generates the world (stage `world`); `nuscenes` / `lyft`
 # read real data from the roots below and the `world` stage writes only a pointer manifest.
@@ -101,7 +101,8 @@ train:
   lr: 1.0e-3                      # Adam
   weight_decay: 1.0e-7
   grad_clip: 5.0
-  pos_weight: 2.13                # BCE positive weight of L_GT (LSS's vehicle value, used for every class)
+  pos_weight: [2.13, 2.13, 2.13]  # BCE positive weight of L_GT per class (labels.classes order);
+                                  # LSS's vehicle value, which the official code uses for every class
   lr_schedule: {name: constant, warmup_steps: 0, final_ratio: 0.0, step_every: 1, gamma: 1.0}
   grl: {coefficient: 1.0, schedule: constant}   # the official constant lambda = 1; `dann` ramps it
   alternate: false                # true: official source step, then target step (two optimizer steps)
@@ -163,26 +164,27 @@ profiles:
     world:
       image_scale: 0.11     # 176x99 / 211x119: the network input (64x176) needs no more, 4x faster
     grid:
-      xbound: [-50.0, 50.0, 1.0]
-      ybound: [-50.0, 50.0, 1.0]
-      dbound: [4.0, 44.0, 2.0]
+      xbound: [-25.0, 25.0, 0.5]
+      ybound: [-25.0, 25.0, 0.5]
+      dbound: [4.0, 36.0, 2.0]    # 16 bins; the grid's corners are 35 m away
     data:
       final_dim: [64, 176]
-    # CPU scale, measured on this 2-core machine (2 threads, 64x176 input, 5 of 6 cameras, 100x100
-    # grid at 1 m, D = 20): the small trunk + lean decoder (2.66 M parameters) trains a source-only
-    # step of 4 samples in ~0.5 s (encoder ~50 ms fwd, decoder ~110 ms fwd, backward ~300 ms;
-    # data 17 ms/sample in one worker); the ResNet-18 decoder is ~4.7x slower (6.9 vs 1.5 s a step,
-    # side by side) and EfficientNet-B0 8x slower per image than the small trunk (encoders.py).
-    # A DA step (source + target) ~1.0 s,
-    # DualCross (+ teacher forward) ~1.1-1.2 s. 300 steps: lss ~3 min, teacher ~3-4.5 min,
-    # dualcross ~6 min. After 300 steps on day2night the LiDAR teacher reaches source-val IoU
-    # vehicle 18.7 / road 59.3, lss road 53 (source) vs 34 (target, night), dualcross target road 51;
-    # camera-only vehicles need >= 600 steps to leave 0 (lss source vehicle 5 at 600-900 steps).
+    # CPU scale, measured on this 2-core machine (2 threads, 64x176 input, 5 of 6 cameras):
+    # * The grid keeps the paper's 0.5 m cells over the central 50x50 m (100x100 cells). At 100 m
+    #   and 1 m cells, camera-only students stayed at vehicle IoU ~0 after 300-900 steps (most of
+    #   the vehicle area was beyond 30 m, where a 64x176 image gives a car a few pixels) while the
+    #   LiDAR teacher reached ~20; 1 m lanes were a single cell wide.
+    # * The small trunk + lean decoder (encoders.py, bev_decoder.py); the ResNet-18 decoder is
+    #   ~4.7x slower a step and EfficientNet-B0 8x slower per image than the small trunk.
+    # * Step times and the resulting IoUs are in the README (Profiles) and benchmarks/bench_model.py.
     model: {encoder: small, stochastic_depth: 0.0, neck_channels: 128, context_channels: 32,
             bev_decoder: lean, discriminator_hidden: 32}
+    # pos_weight: vehicles are 4% of the cells and lanes fewer; with 2.13, 300 steps leave the camera
+    # students' vehicle probabilities below 0.5 everywhere (IoU 0 at 0.5, ~10% at 0.2).
     train: {teacher_steps: 300, student_steps: 300, phase_steps: [120, 180], teacher_batch_size: 4,
-            student_batch_size: 4, log_every: 10, checkpoint_every: 100, num_workers: 1}
-    eval: {batch_size: 4, pictures: 4, fps_iterations: 10, num_workers: 1}
+            student_batch_size: 4, pos_weight: [5.0, 2.13, 5.0], log_every: 10, checkpoint_every: 100,
+            num_workers: 1}
+    eval: {batch_size: 4, ranges_m: [10.0, 20.0], pictures: 4, fps_iterations: 10, num_workers: 1}
   paper:
     world: {}
     grid: {}

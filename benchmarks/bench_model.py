@@ -4,7 +4,7 @@ Two settings, side by side in one run (2 threads):
 
 * paper: EfficientNet-B0, 128x352, 6 cameras, 200x200 grid at 0.5 m, D = 41 (4-45 m), stride 8,
   neck 512, C = 64, ResNet-18 decoder, one class (the official code trains one model per class);
-* cpu:   the proposed CPU default (small trunk, lean decoder, 100x100 at 1 m, D = 20, 64x176).
+* cpu:   the synthetic default profile (small trunk, lean decoder, 100x100 at 0.5 m, D = 16, 64x176).
 
 For each: inference ms/sample (batch 1) and training ms/step (forward + backward + Adam step with
 the BEV BCE and depth CE losses) at batch 1 and the profile batch size. Paths:
@@ -65,7 +65,7 @@ SETTINGS = {
                                           "joint", 64),
                      _square_grid(200, 0.5, (4.0, 45.0, 1.0)), (128, 352), 6, 4),
     "cpu": Setting("cpu", ModelConfig("small", "", 0.0, 128, 32, "lean", "sum", "joint", 32),
-                   _square_grid(100, 1.0, (4.0, 44.0, 2.0)), (64, 176), 6, 4),
+                   _square_grid(100, 0.5, (4.0, 36.0, 2.0)), (64, 176), 6, 4),
 }
 
 

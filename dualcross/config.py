@@ -239,7 +239,8 @@ class TrainConfig:
     lr: float
     weight_decay: float
     grad_clip: float                # max global gradient norm
-    pos_weight: float               # BCE positive weight of L_GT (LSS: 2.13)
+    pos_weight: list[float]         # BCE positive weight of L_GT per class, labels.classes order
+                                    # (LSS: 2.13 for vehicles; the official code uses it for all)
     lr_schedule: LrSchedule
     grl: GrlConfig
     alternate: bool
@@ -256,9 +257,12 @@ class TrainConfig:
         for i, steps in enumerate(self.phase_steps):
             if steps < 1:
                 problems.append(f"{key}.phase_steps[{i}]: must be >= 1, got {steps}")
-        for name in ("lr", "grad_clip", "pos_weight"):
+        for name in ("lr", "grad_clip"):
             if getattr(self, name) <= 0:
                 problems.append(f"{key}.{name}: must be > 0, got {getattr(self, name)}")
+        for i, weight in enumerate(self.pos_weight):
+            if weight <= 0:
+                problems.append(f"{key}.pos_weight[{i}]: must be > 0, got {weight}")
         if self.weight_decay < 0:
             problems.append(f"{key}.weight_decay: must be >= 0, got {self.weight_decay}")
         if self.num_workers < 0:
@@ -346,6 +350,9 @@ class Params:
             elif METHODS[method].kind == "teacher":
                 problems.append(f"methods[{i}]: {method!r} is a teacher (stage teacher trains it); "
                                 f"list the methods whose students to train and evaluate")
+        if len(self.train.pos_weight) != len(self.labels.classes):
+            problems.append(f"train.pos_weight: one weight per class of labels.classes "
+                            f"({len(self.labels.classes)}: {list(self.labels.classes)}), got {len(self.train.pos_weight)}")
         if self.source.dataset == "synthetic" and self.depth_gt.nsweeps > self.world.sweeps_per_keyframe + 1:
             problems.append(f"depth_gt.nsweeps: {self.depth_gt.nsweeps} sweeps need world.sweeps_per_keyframe "
                             f">= {self.depth_gt.nsweeps - 1}, got {self.world.sweeps_per_keyframe}")

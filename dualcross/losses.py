@@ -6,16 +6,19 @@ graph, so the sum can always be backpropagated.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import torch
 import torch.nn.functional as F
 
 
 def bev_bce(logits: torch.Tensor, target: torch.Tensor, valid: torch.Tensor,
-            pos_weight: float) -> torch.Tensor:
+            pos_weight: float | Sequence[float]) -> torch.Tensor:
     """BEV segmentation loss L_F: binary cross-entropy with logits, one sigmoid per class.
 
     logits, target: (B, K, X, Y), target in {0, 1}; valid: (B, K) bool, the class is labelled for
-    that sample (Lyft has no road/lane). pos_weight multiplies the positive term (LSS: 2.13).
+    that sample (Lyft has no road/lane). pos_weight multiplies the positive term (LSS: 2.13), one
+    value for all classes or one per class.
     The mean runs over all pixels of the valid (sample, class) pairs only. The paper writes L_GT
     as a softmax cross-entropy; the official code trains binary sigmoid heads, as here.
     """
@@ -23,6 +26,9 @@ def bev_bce(logits: torch.Tensor, target: torch.Tensor, valid: torch.Tensor,
         f"logits {tuple(logits.shape)} vs target {tuple(target.shape)}"
     assert valid.shape == logits.shape[:2], f"valid {tuple(valid.shape)} vs {tuple(logits.shape)}"
     weight = logits.new_tensor(pos_weight)
+    if weight.dim() == 1:
+        assert weight.numel() == logits.shape[1], f"{weight.numel()} pos_weights for {logits.shape[1]} classes"
+        weight = weight.view(-1, 1, 1)
     per_pixel = F.binary_cross_entropy_with_logits(logits, target.to(logits.dtype),
                                                    pos_weight=weight, reduction="none")
     per_pair = per_pixel.mean(dim=(2, 3))                                            # (B, K)

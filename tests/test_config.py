@@ -104,3 +104,15 @@ def test_cross_section_checks():
     found = problems(r)
     assert any(p.startswith("methods[1]: 'lidar_teacher' is a teacher") for p in found)
     assert any(p.startswith("depth_gt.nsweeps: 5 sweeps need world.sweeps_per_keyframe >= 4") for p in found)
+
+
+def test_pos_weight_is_one_positive_weight_per_class():
+    r = raw()
+    r["profile"] = "paper"                      # its train section does not override pos_weight
+    r["train"]["pos_weight"] = [2.13, 2.13]
+    assert any(p.startswith("train.pos_weight: one weight per class of labels.classes (3:")
+               for p in problems(r))
+    r["train"]["pos_weight"] = [2.13, -1.0, 2.13]
+    assert "train.pos_weight[1]: must be > 0, got -1.0" in problems(r)
+    r["train"]["pos_weight"] = 2.13
+    assert any(p.startswith("train.pos_weight") for p in problems(r))

@@ -113,3 +113,19 @@ def test_domain_bce_labels_source_0_target_1():
     assert domain_bce(confident_target, 0).item() > 19.0
     mixed = domain_bce(torch.tensor([-20.0, 20.0]), torch.tensor([0, 1]))
     assert mixed.item() < 1e-6
+
+
+def test_bev_bce_per_class_pos_weight_matches_torch():
+    generator = torch.Generator().manual_seed(3)
+    logits = torch.randn(2, 3, 4, 5, generator=generator)
+    target = (torch.rand(2, 3, 4, 5, generator=generator) > 0.7).float()
+    weights = [5.0, 2.13, 1.0]
+    expected = F.binary_cross_entropy_with_logits(
+        logits, target, pos_weight=torch.tensor(weights).view(3, 1, 1))
+    got = bev_bce(logits, target, torch.ones(2, 3, dtype=torch.bool), weights)
+    torch.testing.assert_close(got, expected)
+    # class by class, it is the scalar-weight loss of that class
+    for k, w in enumerate(weights):
+        one = bev_bce(logits[:, k:k + 1], target[:, k:k + 1], torch.ones(2, 1, dtype=torch.bool), w)
+        torch.testing.assert_close(one, F.binary_cross_entropy_with_logits(
+            logits[:, k], target[:, k], pos_weight=torch.tensor(w)))

@@ -68,7 +68,7 @@ def test_output_shapes_per_role_and_encoder(role: str, encoder: str):
     with torch.no_grad():
         out = build(role, encoder=encoder)(batch)
     assert out.logits.shape == (2, 2, 50, 50)
-    assert out.bev_feature.shape == (2, 128, 25, 25)               # lean decoder: 4 * 32 channels
+    assert out.bev_feature.shape == (2, 64, 25, 25)                # lean decoder: 64 channels
     assert out.image_feature.shape == (4, 64, FH, FW)
     if role == "lidar_teacher":
         assert out.depth_logits is None
@@ -104,7 +104,7 @@ def test_per_class_members_are_independent_networks():
     with torch.no_grad():
         out = per_class(batch)
         assert out.members == 3 and out.logits.shape == (1, 3, 50, 50)
-        assert out.bev_feature.shape == (1, 3 * 128, 25, 25)
+        assert out.bev_feature.shape == (1, 3 * 64, 25, 25)
         assert out.image_feature.shape == (2, 3 * 64, FH, FW)
         assert out.depth_logits.shape == (1, 2, 3 * DEPTH_BINS, FH, FW)
         assert [d.shape for d in out.member_depth_logits()] == [(1, 2, DEPTH_BINS, FH, FW)] * 3

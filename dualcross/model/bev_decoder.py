@@ -6,7 +6,10 @@ layer1's size, concatenates and fuses to 256 channels: that X/2 feature is both 
 distillation target (L_T) and the BEV-side discriminator (D1) input. ``up2`` upsamples it to the
 grid, 3x3 conv to 128, BN, ReLU, and a 1x1 conv to the K logits.
 
-The "lean" variant (CPU profiles) keeps the topology at half the width with one block per stage.
+The "lean" variant (CPU profiles) keeps the topology at half the width with one block per stage,
+and a narrow upsampling path (64-channel feature, 32-channel head conv): at a 100x100 grid the
+full-resolution head conv and ``up1`` are ~85% of the decoder's multiply-adds, so narrowing them
+makes the decoder ~2.5x cheaper (measured: benchmarks/bench_model.py).
 The decoder is never pretrained (the official code builds ``resnet18(pretrained=False)``).
 """
 from __future__ import annotations
@@ -21,13 +24,15 @@ from torchvision.models.resnet import BasicBlock
 
 @dataclass(frozen=True)
 class DecoderShape:
-    width: int      # layer1 width; layer2/layer3 have 2x/4x, the feature 4x, up2's conv 2x
+    width: int      # layer1 width; layer2/layer3 have 2x/4x
     blocks: int     # BasicBlocks per stage (ResNet-18: 2)
+    feature: int    # up1's output: the X/2 distillation / D1 feature (ResNet-18: 256)
+    head: int       # up2's 3x3 conv before the 1x1 logits (ResNet-18: 128)
 
 
 BEV_DECODERS: dict[str, DecoderShape] = {
-    "resnet18": DecoderShape(width=64, blocks=2),
-    "lean": DecoderShape(width=32, blocks=1),
+    "resnet18": DecoderShape(width=64, blocks=2, feature=256, head=128),
+    "lean": DecoderShape(width=32, blocks=1, feature=64, head=32),
 }
 
 
@@ -65,16 +70,19 @@ class BevDecoder(nn.Module):
         super().__init__()
         if variant not in BEV_DECODERS:
             raise ValueError(f"unknown BEV decoder {variant!r}; known: {sorted(BEV_DECODERS)}")
-        width, blocks = BEV_DECODERS[variant].width, BEV_DECODERS[variant].blocks
+        shape = BEV_DECODERS[variant]
+        width, blocks = shape.width, shape.blocks
         self.stem = nn.Sequential(nn.Conv2d(in_channels, width, 7, 2, 3, bias=False),
                                   nn.BatchNorm2d(width), nn.ReLU(inplace=True))
         self.layer1 = resnet_stage(width, width, blocks, 1)
         self.layer2 = resnet_stage(width, 2 * width, blocks, 2)
         self.layer3 = resnet_stage(2 * width, 4 * width, blocks, 2)
-        self.up1 = nn.Sequential(*_conv_bn_relu(5 * width, 4 * width), *_conv_bn_relu(4 * width, 4 * width))
-        self.up2 = nn.Sequential(*_conv_bn_relu(4 * width, 2 * width), nn.Conv2d(2 * width, num_classes, 1))
+        self.up1 = nn.Sequential(*_conv_bn_relu(5 * width, shape.feature),
+                                 *_conv_bn_relu(shape.feature, shape.feature))
+        self.up2 = nn.Sequential(*_conv_bn_relu(shape.feature, shape.head),
+                                 nn.Conv2d(shape.head, num_classes, 1))
         self.in_channels = in_channels
-        self.feature_channels = 4 * width
+        self.feature_channels = shape.feature
 
     def forward(self, bev: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         assert bev.dim() == 4 and bev.shape[1] == self.in_channels, \
@@ -83,6 +91,6 @@ class BevDecoder(nn.Module):
         x3 = self.layer3(self.layer2(x1))                                     # (B, 4w, X/8, Y/8)
         # Upsample to x1's size, not by x4: X/8 is rounded up when X is not a multiple of 8.
         x3 = F.interpolate(x3, size=x1.shape[-2:], mode="bilinear", align_corners=True)
-        feature = self.up1(torch.cat([x1, x3], dim=1))                        # (B, 4w, X/2, Y/2)
+        feature = self.up1(torch.cat([x1, x3], dim=1))                        # (B, F, X/2, Y/2)
         up = F.interpolate(feature, size=bev.shape[-2:], mode="bilinear", align_corners=True)
         return self.up2(up), feature                                          # (B, K, X, Y)

@@ -23,7 +23,7 @@ class ModelConfig:
                         inherits 0.2 from efficientnet_pytorch); 0 keeps forward deterministic
     neck_channels:      width of the stride-8 fused feature, the image-side discriminator's input
     context_channels:   C, the per-pixel feature that is lifted along the depth bins
-    bev_decoder:        "resnet18" (LSS/DualCross) or "lean" (half width, one block per stage)
+    bev_decoder:        "resnet18" (LSS/DualCross) or "lean" (half width, one block per stage, narrow upsampling path)
     pooling:            how frustum points falling in one BEV cell are combined
     heads:              "joint": one network with K logits; "per_class": K independent
                         single-class networks (what the official code trains), outputs concatenated

@@ -18,6 +18,7 @@ target forward without L_D1 / L_D2.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
@@ -96,7 +97,7 @@ def build_heads(network: LiftSplatNet, cfg: ModelConfig, weights: LossWeights) -
 # The terms
 # --------------------------------------------------------------------------------------------
 
-def gt_term(output: NetOutput, batch: Batch, pos_weight: float) -> torch.Tensor:
+def gt_term(output: NetOutput, batch: Batch, pos_weight: Sequence[float]) -> torch.Tensor:
     return bev_bce(output.logits.float(), batch.bev, batch.bev_valid, pos_weight)
 
 
@@ -130,7 +131,7 @@ def freeze_teacher(teacher: LiftSplatNet) -> LiftSplatNet:
 # --------------------------------------------------------------------------------------------
 
 def source_parts(model: TrainedModel, teacher: LiftSplatNet | None, batch: Batch, weights: LossWeights,
-                 pos_weight: float) -> dict[str, torch.Tensor]:
+                 pos_weight: Sequence[float]) -> dict[str, torch.Tensor]:
     """Unweighted terms on a source batch: L_GT, and L_T, L_dp, the source halves of L_D1/L_D2
     where their weight is > 0."""
     output = model.network(batch)
@@ -168,7 +169,7 @@ def add_parts(*groups: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
 
 
 def objective(model: TrainedModel, teacher: LiftSplatNet | None, source: Batch, target: Batch | None,
-              weights: LossWeights, pos_weight: float) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+              weights: LossWeights, pos_weight: Sequence[float]) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
     """The loss of one step (one source and, when a D term is on, one target batch) and every
     unweighted part, ``parts["loss"]`` being the weighted sum."""
     parts = source_parts(model, teacher, source, weights, pos_weight)
