@@ -22,6 +22,8 @@ plot; a resumed run keeps the rows up to its resume step.
 """
 from __future__ import annotations
 
+import contextlib
+
 import csv
 import json
 import os
@@ -255,6 +257,26 @@ def _experiment_id(client, name: str, uri: str) -> str:
         return experiment.experiment_id
 
 
+@contextlib.contextmanager
+def _store_lock(uri: str):
+    """An exclusive lock beside a sqlite store (``<db>.lock``) while a run opens it: the first
+    use of a new database creates its tables, and two queue workers doing that at once fail
+    ("table _alembic_tmp_tags already exists", seen with ``dvc queue start -j 2``). Logging into
+    an existing database from several processes is fine (environment.md 4) and is not locked."""
+    if not uri.startswith("sqlite:///"):
+        yield
+        return
+    import fcntl
+    lock_path = Path(uri[len("sqlite:///"):]).with_suffix(".db.lock")
+    lock_path.parent.mkdir(parents=True, exist_ok=True)
+    with open(lock_path, "a") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
 def start_run(*, experiment: str, stage: str, name: str, tags: Mapping[str, str],
               params: Mapping[str, Any] | None = None, csv_path: Path | None = None) -> Run:
     """Open the store and the experiment, then start a run; raises TrackingError (before any
@@ -268,9 +290,10 @@ def start_run(*, experiment: str, stage: str, name: str, tags: Mapping[str, str]
     os.environ.setdefault("MLFLOW_HTTP_REQUEST_TIMEOUT", "15")
     mlflow = _mlflow()
     try:
-        client = mlflow.MlflowClient(tracking_uri=uri)
-        experiment_id = _experiment_id(client, experiment, uri)
-        run = client.create_run(experiment_id, run_name=name, tags={"stage": stage, **tags})
+        with _store_lock(uri):
+            client = mlflow.MlflowClient(tracking_uri=uri)
+            experiment_id = _experiment_id(client, experiment, uri)
+            run = client.create_run(experiment_id, run_name=name, tags={"stage": stage, **tags})
     except Exception as err:
         hint = ("check the server or unset MLFLOW_TRACKING_URI to use the local store"
                 if explicit else "check that the repo root is writable")

@@ -2,6 +2,7 @@
 clear error before training when the store cannot be reached."""
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import time
@@ -95,3 +96,20 @@ def test_tracking_can_be_switched_off(tmp_path, monkeypatch):
         run.resume(0)
         run.log_step(1, {"L_GT": 1.0})
     assert (tmp_path / "l.csv").read_text().splitlines() == ["step,L_GT", "1,1"]
+
+
+def test_concurrent_first_runs_share_one_new_store(tmp_path):
+    # `dvc queue start -j 2`: two workers open a store that does not exist yet. Without the lock
+    # around its first use both ran MLflow's table creation ("table _alembic_tmp_tags already
+    # exists") and one stage failed.
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    code = ("import sys; from dualcross import tracking\n"
+            "with tracking.start_run(experiment='e', stage='s', name=sys.argv[1], tags={}) as run:\n"
+            "    run.log_metrics({'m': 1.0})\n")
+    env = {**os.environ, "MLFLOW_TRACKING_URI": uri, "MLFLOW_DISABLE_TELEMETRY": "true"}
+    env.pop("DUALCROSS_TRACKING", None)
+    workers = [subprocess.Popen([sys.executable, "-c", code, f"w{i}"], env=env, stderr=subprocess.PIPE,
+                                text=True) for i in range(3)]
+    errors = [w.communicate(timeout=240)[1] for w in workers]
+    assert [w.returncode for w in workers] == [0, 0, 0], errors
+    assert sorted(r["name"] for r in tracking.search_runs("e", uri)) == ["w0", "w1", "w2"]
