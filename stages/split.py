@@ -1,4 +1,10 @@
-"""Stage `split`: the per-shift scene manifests, by rules (dualcross.data.splits)."""
+"""Stage `split`: the per-shift scene manifests, by rules (dualcross.data.splits).
+
+It writes the manifest of every shift the data can build, not only of the configured ``shifts``:
+the ``depth_gt`` cache is built for the scenes of all manifests, so that editing ``shifts`` (or
+``dvc exp run -S 'shifts=[day2night]'``) re-runs this stage in seconds with the same outputs and
+nothing upstream of the teachers. A configured shift with an empty part is an error; another
+shift the data cannot build is skipped with a note."""
 from __future__ import annotations
 
 import argparse
@@ -42,12 +48,16 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     named, counts = {}, {}
-    for name in params.shifts:
+    for name in SHIFTS:
         m = build_manifest(scenes, SHIFTS[name], params.split.hold_out_source_val, official, real)
-        for part in ("source_train", "target_train", "target_val"):
-            if not getattr(m, part):
-                raise SystemExit(f"split: shift {name} has an empty {part}; the world needs scenes of "
-                                 f"domain {m.source if part.startswith('source') else m.target} (world.scenes)")
+        empty = [part for part in ("source_train", "target_train", "target_val") if not getattr(m, part)]
+        if empty and name in params.shifts:
+            part = empty[0]
+            raise SystemExit(f"split: shift {name} has an empty {part}; the world needs scenes of "
+                             f"domain {m.source if part.startswith('source') else m.target} (world.scenes)")
+        if empty:
+            print(f"split: shift {name} (not in shifts) has an empty {', '.join(empty)}; no manifest")
+            continue
         (out / f"{name}.json").write_text(json.dumps(asdict(m), indent=1))
         named.update(nuscenes_split_names(m))
         counts[name] = {part: len(getattr(m, part)) for part in ("source_train", "source_val", "target_train", "target_val")}
