@@ -23,7 +23,6 @@ plot; a resumed run keeps the rows up to its resume step.
 from __future__ import annotations
 
 import contextlib
-
 import csv
 import json
 import os
@@ -234,13 +233,17 @@ class Run:
                 self._warned = True
 
 
+def _sqlite_path(uri: str) -> Path | None:
+    """The database file of a ``sqlite:///`` URI; None for any other store."""
+    return Path(uri[len("sqlite:///"):]) if uri.startswith("sqlite:///") else None
+
+
 def artifact_location(uri: str) -> str | None:
     """``<folder of the database>/mlruns`` for a sqlite store (absolute, so that it does not
     depend on the working directory of the run that creates the experiment); None (the
     server's choice) otherwise."""
-    if not uri.startswith("sqlite:///"):
-        return None
-    return (Path(uri[len("sqlite:///"):]).resolve().parent / "mlruns").as_uri()
+    database = _sqlite_path(uri)
+    return None if database is None else (database.resolve().parent / "mlruns").as_uri()
 
 
 def _experiment_id(client, name: str, uri: str) -> str:
@@ -263,13 +266,13 @@ def _store_lock(uri: str):
     use of a new database creates its tables, and two queue workers doing that at once fail
     ("table _alembic_tmp_tags already exists", seen with ``dvc queue start -j 2``). Logging into
     an existing database from several processes is fine (environment.md 4) and is not locked."""
-    if not uri.startswith("sqlite:///"):
+    database = _sqlite_path(uri)
+    if database is None:
         yield
         return
     import fcntl
-    lock_path = Path(uri[len("sqlite:///"):]).with_suffix(".db.lock")
-    lock_path.parent.mkdir(parents=True, exist_ok=True)
-    with open(lock_path, "a") as handle:
+    database.parent.mkdir(parents=True, exist_ok=True)
+    with open(f"{database}.lock", "a") as handle:
         fcntl.flock(handle, fcntl.LOCK_EX)
         try:
             yield
