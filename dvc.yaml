@@ -1,110 +1,120 @@
-# The DAG: synthetic world -> split -> depth-GT cache (-> contact sheets) -> teacher -> student ->
-# evaluate -> report. Paths live here; hyperparameters in params.yaml. Metrics (metrics/, reports/)
-# and training curves (plots/) live outside the git-ignored data/ so that git versions them and
-# `dvc exp show` / `dvc plots diff` can compare revisions.
-# Each stage depends on the library code it runs and on exactly the params it reads; profile
-# overrides are tracked per section (profiles.<profile>.<section>).
+# The DAG: params -> synthetic world -> split -> training cache (-> contact sheets) -> teacher ->
+# student -> evaluate -> report, with the training seed as an axis of teacher, student and
+# evaluate. Paths live here; hyperparameters in params.yaml.
+#
+# Dependencies are exact: the `params` stage validates params.yaml (it runs on any edit, first)
+# and writes, per stage kind, the resolved values that kind reads (data/params/<kind>.json,
+# dualcross/stage_params.py); every stage depends on its file and on the library code it runs.
+# One compromise: DVC's matrix gives every student the same dependency list, so each depends on
+# both teachers of its shift and seed. A student that does not distil ignores them (they are not
+# in its fingerprint): if only a teacher changes, DVC restarts it, it resumes from its finished
+# checkpoint in seconds and writes the same files, and nothing downstream re-runs.
+#
+# Metrics (metrics/, reports/) and training curves (plots/) live outside the git-ignored data/
+# so that git versions them and `dvc exp show` / `dvc plots diff` compare revisions. No output
+# holds a time, an mtime or an absolute path, so a fresh clone's `dvc repro` gives the same
+# hashes as the committed dvc.lock.
 vars:
   - params.yaml
 
 stages:
+  params:
+    cmd: python -m stages.params --params params.yaml --out data/params
+    deps:
+      - params.yaml
+      - stages/params.py
+      - dualcross/config.py
+      - dualcross/model/spec.py
+      - dualcross/stage_params.py
+      - dualcross/train/methods.py
+      - dualcross/data/splits.py
+    params:                        # shown by `dvc exp show`; the file dependency re-runs it on any edit
+      - profile
+      - seeds
+      - shifts
+      - methods
+      - lambda_T
+      - lambda_dp
+      - lambda_D1
+      - lambda_D2
+    outs:
+      - data/params
+
   world:
     cmd: python -m stages.world --params params.yaml --out data/world
     deps:
+      - data/params/world.json
       - stages/world.py
       - dualcross/config.py
       - dualcross/world
+      - dualcross/geometry.py
       - dualcross/data/sources.py
-    params:
-      - source
-      - world
-      - profiles.${profile}.world
     outs:
       - data/world
 
   split:
     cmd: python -m stages.split --params params.yaml --world data/world --out data/splits
     deps:
+      - data/params/split.json
       - stages/split.py
       - dualcross/config.py
       - dualcross/data/splits.py
       - dualcross/data/devkit.py
       - dualcross/data/sources.py
       - data/world
-    params:
-      - shifts
-      - split
-      - source.dataset
     outs:
       - data/splits
 
   depth_gt:
     cmd: python -m stages.depth_gt --params params.yaml --world data/world --splits data/splits --out data/cache
     deps:
+      - data/params/depth_gt.json
       - stages/depth_gt.py
       - dualcross/config.py
       - dualcross/data/cache.py
+      - dualcross/data/images.py
       - dualcross/data/labels.py
       - dualcross/data/devkit.py
+      - dualcross/data/sources.py
       - dualcross/geometry.py
       - data/world
       - data/splits
-    params:
-      - grid.xbound
-      - grid.ybound
-      - labels
-      - depth_gt
-      - profiles.${profile}.grid
     outs:
       - data/cache
 
   sheets:
     cmd: python -m stages.sheets --params params.yaml --world data/world --cache data/cache --out reports/world
     deps:
+      - data/params/sheets.json
       - stages/sheets.py
       - dualcross/config.py
       - dualcross/data/worldstats.py
       - dualcross/viz.py
       - data/world
       - data/cache
-    params:
-      - labels.classes
     outs:
       - reports/world/contact_sheets
     metrics:
       - reports/world/world_stats.json:
           cache: false
 
-  objective:
-    foreach: ${methods}
-    do:
-      cmd: python -m stages.objective --params params.yaml --method ${item} --out data/objective/${item}.json
-      deps:
-        - stages/objective.py
-        - dualcross/config.py
-        - dualcross/train/methods.py
-      params:
-        - lambda_T
-        - lambda_dp
-        - lambda_D1
-        - lambda_D2
-      outs:
-        - data/objective/${item}.json:
-            cache: false
-
   teacher:
     matrix:
       shift: ${shifts}
       kind: [lidar_teacher, input_fusion]
+      seed: ${seeds}
     cmd: >-
       python -m stages.teacher --params params.yaml --splits data/splits --cache data/cache
-      --shift ${item.shift} --method ${item.kind} --out data/teacher/${item.shift}-${item.kind}
-      --losses plots/teacher/${item.shift}-${item.kind}.csv
+      --shift ${item.shift} --method ${item.kind} --seed ${item.seed}
+      --out data/teacher/${item.shift}-${item.kind}-${item.seed}
+      --losses plots/teacher/${item.shift}-${item.kind}-${item.seed}.csv
     deps:
+      - data/params/teacher.json
       - stages/teacher.py
       - stages/__init__.py
       - dualcross/config.py
       - dualcross/geometry.py
+      - dualcross/runtime.py
       - dualcross/train
       - dualcross/model
       - dualcross/losses.py
@@ -112,26 +122,12 @@ stages:
       - dualcross/tracking.py
       - data/splits/${item.shift}.json
       - data/cache
-    params:
-      - seed
-      - model
-      - train
-      - data
-      - grid
-      - labels.classes
-      - source.dataset
-      - tracking
-      - wide_aug
-      - profiles.${profile}.model
-      - profiles.${profile}.train
-      - profiles.${profile}.data
-      - profiles.${profile}.grid
     outs:
-      # persist: a killed `dvc repro` resumes from the checkpoint (which carries a params fingerprint)
-      - data/teacher/${item.shift}-${item.kind}:
+      # persist: a killed `dvc repro` resumes from the checkpoint (which carries a fingerprint)
+      - data/teacher/${item.shift}-${item.kind}-${item.seed}:
           persist: true
     plots:
-      - plots/teacher/${item.shift}-${item.kind}.csv:
+      - plots/teacher/${item.shift}-${item.kind}-${item.seed}.csv:
           cache: false
           x: step
           y: loss
@@ -140,16 +136,21 @@ stages:
     matrix:
       shift: ${shifts}
       method: ${methods}
+      seed: ${seeds}
     cmd: >-
       python -m stages.student --params params.yaml --splits data/splits --cache data/cache
-      --shift ${item.shift} --method ${item.method} --objective data/objective/${item.method}.json
-      --teachers data/teacher --out data/student/${item.shift}-${item.method}
-      --losses plots/student/${item.shift}-${item.method}.csv
+      --shift ${item.shift} --method ${item.method} --seed ${item.seed}
+      --objective data/params/objective/${item.method}.json --teachers data/teacher
+      --out data/student/${item.shift}-${item.method}-${item.seed}
+      --losses plots/student/${item.shift}-${item.method}-${item.seed}.csv
     deps:
+      - data/params/student.json
+      - data/params/objective/${item.method}.json
       - stages/student.py
       - stages/__init__.py
       - dualcross/config.py
       - dualcross/geometry.py
+      - dualcross/runtime.py
       - dualcross/train
       - dualcross/model
       - dualcross/losses.py
@@ -157,28 +158,13 @@ stages:
       - dualcross/tracking.py
       - data/splits/${item.shift}.json
       - data/cache
-      - data/objective/${item.method}.json
-      - data/teacher/${item.shift}-lidar_teacher
-      - data/teacher/${item.shift}-input_fusion
-    params:
-      - seed
-      - model
-      - train
-      - data
-      - grid
-      - labels.classes
-      - source.dataset
-      - tracking
-      - wide_aug
-      - profiles.${profile}.model
-      - profiles.${profile}.train
-      - profiles.${profile}.data
-      - profiles.${profile}.grid
+      - data/teacher/${item.shift}-lidar_teacher-${item.seed}
+      - data/teacher/${item.shift}-input_fusion-${item.seed}
     outs:
-      - data/student/${item.shift}-${item.method}:
+      - data/student/${item.shift}-${item.method}-${item.seed}:
           persist: true
     plots:
-      - plots/student/${item.shift}-${item.method}.csv:
+      - plots/student/${item.shift}-${item.method}-${item.seed}.csv:
           cache: false
           x: step
           y: loss
@@ -187,14 +173,18 @@ stages:
     matrix:
       shift: ${shifts}
       method: ${methods}
+      seed: ${seeds}
     cmd: >-
       python -m stages.evaluate --params params.yaml --splits data/splits --cache data/cache
-      --model data/student/${item.shift}-${item.method} --out data/eval/${item.shift}-${item.method}
-      --metrics metrics/eval/${item.shift}-${item.method}.json
+      --model data/student/${item.shift}-${item.method}-${item.seed}
+      --out data/eval/${item.shift}-${item.method}-${item.seed}
+      --metrics metrics/eval/${item.shift}-${item.method}-${item.seed}.json
     deps:
+      - data/params/evaluate.json
       - stages/evaluate.py
       - dualcross/config.py
       - dualcross/geometry.py
+      - dualcross/runtime.py
       - dualcross/evaluate.py
       - dualcross/train
       - dualcross/tracking.py
@@ -203,30 +193,27 @@ stages:
       - dualcross/viz.py
       - data/splits/${item.shift}.json
       - data/cache
-      - data/student/${item.shift}-${item.method}
-    params:
-      - eval
-      - tracking
-      - profiles.${profile}.eval
+      - data/student/${item.shift}-${item.method}-${item.seed}
     outs:
-      - data/eval/${item.shift}-${item.method}/pictures
+      - data/eval/${item.shift}-${item.method}-${item.seed}/pictures
     metrics:
-      - metrics/eval/${item.shift}-${item.method}.json:
+      - metrics/eval/${item.shift}-${item.method}-${item.seed}.json:
           cache: false
 
   report:
     cmd: python -m stages.report --params params.yaml --eval metrics/eval --out reports
     deps:
+      - data/params/report.json
       - stages/report.py
       - dualcross/config.py
       - dualcross/report
       - metrics/eval
-    params:
-      - shifts
-      - methods
-      - profile
     outs:
       - reports/tables.md:
+          cache: false
+      - reports/claims.md:
+          cache: false
+      - reports/claims.json:
           cache: false
     metrics:
       - reports/results.json:

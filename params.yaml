@@ -5,7 +5,9 @@
 # `profile` picks one entry of `profiles` (bottom); its values override the sections above.
 
 profile: default          # smoke | default | paper
-seed: 0
+# Training seeds: each is an axis of the teacher, student and evaluate stages (model init, batch
+# order, augmentation), and the report gives mean +- 95% interval over them. One seed: seeds=[0].
+seeds: [0, 1, 2]
 
 # Student loss weights (paper Sec. 4): L = L_GT + lambda_T L_T + lambda_dp L_dp + lambda_D1 L_D1 + lambda_D2 L_D2
 lambda_T: 1.0
@@ -27,21 +29,30 @@ source:
 
 world:
   seed: 7
-  scenes:                 # the profile sets the counts
-    - {dataset: nuscenes, location: boston-seaport, night: false, rain: false, count: 16}
-    - {dataset: nuscenes, location: boston-seaport, night: false, rain: true, count: 6}
-    - {dataset: nuscenes, location: singapore-onenorth, night: false, rain: false, count: 8}
-    - {dataset: nuscenes, location: singapore-onenorth, night: true, rain: false, count: 6}
-    - {dataset: nuscenes, location: singapore-queenstown, night: false, rain: false, count: 6}
-    - {dataset: nuscenes, location: singapore-queenstown, night: true, rain: false, count: 5}
-    - {dataset: nuscenes, location: singapore-hollandvillage, night: false, rain: true, count: 5}
-    - {dataset: nuscenes, location: singapore-hollandvillage, night: true, rain: true, count: 2}
-    - {dataset: lyft, location: Palo Alto, night: false, rain: false, count: 16}
+  # Scenes per domain group: `train` driven in each map's training region, `val` in its held-out
+  # region (val_region), so that no val drive covers a street a training drive covered. Val
+  # counts give every shift >= 200 target-val and >= 200 source-val samples (8 per scene):
+  # night 25 scenes, rain 25, Singapore 39, Boston 27, day 41, dry 41, Lyft 25.
+  scenes:
+    - {dataset: nuscenes, location: boston-seaport, night: false, rain: false, train: 24, val: 18}
+    - {dataset: nuscenes, location: boston-seaport, night: false, rain: true, train: 10, val: 9}
+    - {dataset: nuscenes, location: singapore-onenorth, night: false, rain: false, train: 10, val: 3}
+    - {dataset: nuscenes, location: singapore-onenorth, night: true, rain: false, train: 9, val: 9}
+    - {dataset: nuscenes, location: singapore-queenstown, night: false, rain: false, train: 8, val: 3}
+    - {dataset: nuscenes, location: singapore-queenstown, night: true, rain: false, train: 8, val: 8}
+    - {dataset: nuscenes, location: singapore-hollandvillage, night: false, rain: true, train: 8, val: 8}
+    - {dataset: nuscenes, location: singapore-hollandvillage, night: true, rain: true, train: 4, val: 8}
+    - {dataset: lyft, location: Palo Alto, night: false, rain: false, train: 24, val: 25}
   samples_per_scene: 8
   sweeps_per_keyframe: 2    # enough for depth_gt.nsweeps 3; 4 for the LiDAR-density ablation (1-5)
   image_scale: 0.22       # 1600x900 -> 352x198 (nuScenes-like), 1920x1080 -> 422x238 (Lyft-like)
   lidar_azimuth_step_deg: 1.0
-  map_size_m: 500.0
+  map_size_m: 600.0
+  # Drives of val scenes keep their ego x beyond val_region * map_size_m + region_margin_m, those
+  # of train scenes below val_region * map_size_m - region_margin_m. A margin >= the BEV grid's
+  # half extent (50 m at the paper's grid) keeps every labelled window of the two apart.
+  val_region: 0.55
+  region_margin_m: 50.0
   illumination: {severity: 1.0}   # night: darkness, noise, lights
   weather: {severity: 1.0}        # rain: camera streaks/blur/reflections; LiDAR dropout/noise/near returns
   city: {severity: 1.0}           # Singapore-like style distance from Boston-like
@@ -61,10 +72,12 @@ labels:
   classes: [vehicle, road, lane]
   road_layers: [road_segment, lane]       # as the official code; drivable_area is the alternative
   lane_layers: [road_divider, lane_divider]
+  require_map: true             # a nuScenes dataset without the map expansion is an error (false: vehicles only)
 
 depth_gt:
   nsweeps: 3
   min_distance: 2.2
+  image_scale: 0.3              # images cached decoded at 0.3 x 1600x900 (the widest aug scale is 0.29)
 
 data:
   final_dim: [128, 352]
@@ -109,21 +122,30 @@ train:
   log_every: 10
   checkpoint_every: 10000
   num_workers: 4                  # DataLoader workers per domain (the batches do not depend on it)
-  # torch threads: OMP_NUM_THREADS (torch's default is every core; use 1 with `dvc queue start -j 2`)
+  device: auto                    # auto (CUDA if torch sees a GPU) | cpu | cuda
+  threads: 1                      # torch threads per training; results are bit-identical at a fixed
+                                  # count (the runner trains `cores / threads` runs at once)
+  precision: auto                 # fp32 | bf16 | auto (bf16 where the CPU has AMX/AVX512-BF16, or CUDA)
+  max_loss_ratio: 100.0           # diverged: the loss above 100x its first logged window
 
 eval:
   batch_size: 4
   ranges_m: [15.0, 30.0]          # near < 15 m <= mid < 30 m <= far, max(|x|, |y|) (official square masks)
   pictures: 6
   fps_iterations: 20
-  bf16: false
+  precision: auto                 # as train.precision
+  device: auto
+  threads: 1
   num_workers: 2
 
-# The methods to train and evaluate on every shift (dualcross.train.methods; `oracle` = the LiDAR
-# teacher evaluated on the target). The teachers (lidar_teacher, input_fusion) are trained as needed.
+# The methods to train and evaluate on every shift and seed (dualcross.train.methods). Controls:
+# bn_adapt (target batches through the network, no domain loss) and target_supervised (the camera
+# student trained on target labels, the upper bound); lidar_teacher_on_target = the source LiDAR
+# teacher evaluated with target LiDAR. The teachers (lidar_teacher, input_fusion) are trained per seed.
 # Every method weighs L_GT by 1 (the paper's Eq.; the official README used gt_lambda 0.1) and the
 # other terms by the top-level lambda_* when it uses them (0, not computed, when it does not).
-methods: [lss, wide_aug, vanilla_da, depth_supv_da, input_fusion_teacher, dualcross, oracle]
+methods: [lss, wide_aug, vanilla_da, depth_supv_da, input_fusion_teacher, dualcross, bn_adapt,
+          target_supervised, lidar_teacher_on_target]
 
 # Wide-range Aug. (wide_aug and every DA method): random scales relative to the fit scale. The
 # paper does not record its range; this one is log-symmetric (x0.75 .. x1.33) around 1.
@@ -138,17 +160,19 @@ profiles:
   smoke:
     world:
       scenes:
-        - {dataset: nuscenes, location: boston-seaport, night: false, rain: false, count: 2}
-        - {dataset: nuscenes, location: boston-seaport, night: false, rain: true, count: 1}
-        - {dataset: nuscenes, location: singapore-onenorth, night: false, rain: false, count: 1}
-        - {dataset: nuscenes, location: singapore-onenorth, night: true, rain: false, count: 1}
-        - {dataset: nuscenes, location: singapore-queenstown, night: true, rain: true, count: 1}
-        - {dataset: lyft, location: Palo Alto, night: false, rain: false, count: 2}
+        - {dataset: nuscenes, location: boston-seaport, night: false, rain: false, train: 1, val: 1}
+        - {dataset: nuscenes, location: boston-seaport, night: false, rain: true, train: 1, val: 0}
+        - {dataset: nuscenes, location: singapore-onenorth, night: false, rain: false, train: 1, val: 1}
+        - {dataset: nuscenes, location: singapore-onenorth, night: true, rain: false, train: 1, val: 1}
+        - {dataset: nuscenes, location: singapore-queenstown, night: true, rain: true, train: 1, val: 1}
+        - {dataset: lyft, location: Palo Alto, night: false, rain: false, train: 1, val: 1}
       samples_per_scene: 2
       sweeps_per_keyframe: 2
       image_scale: 0.08
       lidar_azimuth_step_deg: 1.5
       map_size_m: 300.0
+      region_margin_m: 25.0
+    depth_gt: {image_scale: 1.0}
     grid:
       xbound: [-24.0, 24.0, 1.0]
       ybound: [-24.0, 24.0, 1.0]
@@ -163,28 +187,33 @@ profiles:
   default:
     world:
       image_scale: 0.11     # 176x99 / 211x119: the network input (64x176) needs no more, 4x faster
+    depth_gt: {image_scale: 1.0}   # the world is rendered at the network's scale already
     grid:
       xbound: [-25.0, 25.0, 0.5]
       ybound: [-25.0, 25.0, 0.5]
       dbound: [4.0, 36.0, 2.0]    # 16 bins; the grid's corners are 35 m away
     data:
       final_dim: [64, 176]
-    # CPU scale, measured on this 2-core machine (2 threads, 64x176 input, 5 of 6 cameras):
+    # CPU scale, measured on this 2-core machine (64x176 input, 5 of 6 cameras):
     # * The grid keeps the paper's 0.5 m cells over the central 50x50 m (100x100 cells). At 100 m
     #   and 1 m cells, camera-only students stayed at vehicle IoU ~0 after 300-900 steps (most of
     #   the vehicle area was beyond 30 m, where a 64x176 image gives a car a few pixels) while the
     #   LiDAR teacher reached ~20; 1 m lanes were a single cell wide.
     # * The small trunk + lean decoder (encoders.py, bev_decoder.py); the ResNet-18 decoder is
     #   ~4.7x slower a step and EfficientNet-B0 8x slower per image than the small trunk.
-    # * Step times and the resulting IoUs are in the README (Profiles) and benchmarks/bench_model.py.
+    # * Sum pooling (the official code's), lr 3e-3 with a cosine decay and positive BCE weights
+    #   10 / 2.13 / 5 were chosen on day2night *source val* with LSS (the README lists the runs);
+    #   vehicles are 4% of the cells, and at 2.13 or 5 the camera students' vehicle probabilities
+    #   stayed below 0.5. Source-val IoU keeps rising with the samples seen (4x the samples: about
+    #   +3 vehicle, +4 road, +2 lane points); 300 steps of batch 4 is what the 2-hour budget of
+    #   three seeds affords (benchmarks/bench_step.py measures the step).
     model: {encoder: small, stochastic_depth: 0.0, neck_channels: 128, context_channels: 32,
-            bev_decoder: lean, discriminator_hidden: 32}
-    # pos_weight: vehicles are 4% of the cells and lanes fewer; with 2.13, 300 steps leave the camera
-    # students' vehicle probabilities below 0.5 everywhere (IoU 0 at 0.5, ~10% at 0.2).
+            bev_decoder: lean, pooling: sum, discriminator_hidden: 32}
     train: {teacher_steps: 300, student_steps: 300, phase_steps: [120, 180], teacher_batch_size: 4,
-            student_batch_size: 4, pos_weight: [5.0, 2.13, 5.0], log_every: 10, checkpoint_every: 100,
-            num_workers: 1}
-    eval: {batch_size: 4, ranges_m: [10.0, 20.0], pictures: 4, fps_iterations: 10, num_workers: 1}
+            student_batch_size: 4, lr: 3.0e-3, pos_weight: [10.0, 2.13, 5.0], log_every: 10,
+            checkpoint_every: 100, num_workers: 0,
+            lr_schedule: {name: cosine, warmup_steps: 30, final_ratio: 0.05, step_every: 1, gamma: 1.0}}
+    eval: {batch_size: 4, ranges_m: [10.0, 20.0], pictures: 4, fps_iterations: 10, num_workers: 0}
   paper:
     world: {}
     grid: {}

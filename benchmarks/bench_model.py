@@ -6,17 +6,20 @@ Two settings, side by side in one run (2 threads):
   neck 512, C = 64, ResNet-18 decoder, one class (the official code trains one model per class);
 * cpu:   the synthetic default profile (small trunk, lean decoder, 100x100 at 0.5 m, D = 16, 64x176).
 
-For each: inference ms/sample (batch 1) and training ms/step (forward + backward + Adam step with
-the BEV BCE and depth CE losses) at batch 1 and the profile batch size. Paths:
+For each: inference ms/sample (batch 1), a source training step (forward + backward + Adam step
+with the BEV BCE and depth CE losses) at batch 1 and the profile batch size, and a full DualCross
+step at batch 1 (a source and a target forward, a frozen teacher forward, L_GT + L_T + L_dp +
+L_D1 + L_D2, one backward, one Adam step). Paths:
 
 * naive: fp32, NCHW, autograd on even for inference, pooling index recomputed every call;
 * fast:  channels_last, ``torch.inference_mode`` for inference, cached pooling index;
 * fast+bf16 (``--bf16``): the fast path under CPU bf16 autocast; its output difference is shown.
 
-For calibration, the official code on this machine: about 1.08 s per sample inference and 6.2 s
-per source training step (batch 1, 2 threads), paper config.
+Beside each time: its GFLOP (counted with ``torch.utils.flop_counter``) and the GFLOP/s it
+reached, so the distance to the machine's matrix-multiply rate (printed at the start, measured
+in the same run) is visible. Every ratio printed compares two things this run measured.
 
-    python -m benchmarks.bench_model                # both settings, about 3 minutes
+    python -m benchmarks.bench_model                # both settings, about 5 minutes
     python -m benchmarks.bench_model --bf16 --only cpu
 """
 from __future__ import annotations
@@ -34,6 +37,7 @@ from dualcross.config import GridConfig
 from dualcross.data.batch import Batch
 from dualcross.geometry import camera_rotation, depth_planes, transform_matrix
 from dualcross.losses import bev_bce, depth_ce
+from dualcross.train.objective import LossWeights, TrainedModel, build_heads, freeze_teacher, objective
 from dualcross.model.factory import build_network
 from dualcross.model.network import LiftSplatNet, count_parameters
 from dualcross.model.spec import ModelConfig
@@ -41,7 +45,6 @@ from dualcross.model.spec import ModelConfig
 NATIVE_SIZE = (900, 1600)                              # nuScenes camera (H, W)
 NATIVE_K = np.array([[1266.4, 0.0, 816.3], [0.0, 1266.4, 491.5], [0.0, 0.0, 1.0]])
 RIG_YAWS_DEG = (0.0, 55.0, -55.0, 110.0, -110.0, 180.0)
-OFFICIAL_S = {"inference": 1.08, "train@1": 6.2}       # official code, paper config, this machine
 
 
 @dataclass(frozen=True)
@@ -152,6 +155,14 @@ def inference(setting: Setting, path: str, iters: int) -> tuple[Timing, torch.Te
     return timing, run().detach().clone()
 
 
+def _forward_backward(setting: Setting, batch_size: int) -> None:
+    net, batch = build(setting, True).train(), make_batch(setting, batch_size)
+    out = net(batch)
+    loss = (bev_bce(out.logits.float(), batch.bev, batch.bev_valid, pos_weight=2.13)
+            + 0.05 * depth_ce(out.depth_logits.float(), batch.depth_gt, batch.depth_valid))
+    loss.backward()
+
+
 def training(setting: Setting, path: str, batch_size: int, iters: int) -> Timing:
     """Time per training step (forward, losses, backward, Adam step)."""
     net, batch = build(setting, path != "naive").train(), make_batch(setting, batch_size)
@@ -169,6 +180,47 @@ def training(setting: Setting, path: str, batch_size: int, iters: int) -> Timing
     return fastest(step, iters)
 
 
+def flops_of(fn: Callable[[], object]) -> float:
+    """GFLOP of one call (matrix multiplies and convolutions, forward and backward)."""
+    from torch.utils.flop_counter import FlopCounterMode
+    with FlopCounterMode(display=False) as counter:
+        fn()
+    return counter.get_total_flops() / 1e9
+
+
+def matmul_rate(dtype: torch.dtype) -> float:
+    """GFLOP/s of a 2048^3 matrix multiply on this machine with the current threads."""
+    a, b = torch.randn(2048, 2048, dtype=dtype), torch.randn(2048, 2048, dtype=dtype)
+    seconds = fastest(lambda: a @ b, 3).seconds
+    return 2 * 2048 ** 3 / seconds / 1e9
+
+
+def dualcross_step(setting: Setting, path: str) -> tuple[Callable[[], None], Callable[[], None]]:
+    """(one full DualCross step, the same step's forward + backward without the optimizer, for
+    counting FLOPs) at batch 1."""
+    weights = LossWeights(T=1.0, dp=0.05, D1=0.1, D2=0.01)
+    net = build(setting, path != "naive").train()
+    model = TrainedModel(net, build_heads(net, setting.model, weights))
+    torch.manual_seed(1)
+    teacher = build_network(setting.model, setting.grid, setting.final_dim, setting.classes, "lidar_teacher",
+                            cache_geometry=path != "naive")
+    teacher = freeze_teacher(teacher.to(memory_format=torch.channels_last) if path != "naive" else teacher)
+    source, target = make_batch(setting, 1), make_batch(setting, 1)
+    target.domain.fill_(1)
+    optimizer = torch.optim.Adam(model.parameters(), lr=1e-3, weight_decay=1e-7)
+
+    def forward_backward() -> None:
+        with torch.autocast("cpu", torch.bfloat16, enabled=path == "fast+bf16"):
+            loss, _ = objective(model, teacher, source, target, weights, 2.13)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+
+    def step() -> None:
+        forward_backward()
+        optimizer.step()
+    return step, forward_backward
+
+
 def run_setting(setting: Setting, paths: list[str], iters: int) -> None:
     net = build(setting, False)
     print(f"\n== {setting.name}: {setting.model}\n   grid {setting.grid}, input {setting.final_dim}, "
@@ -181,21 +233,26 @@ def run_setting(setting: Setting, paths: list[str], iters: int) -> None:
     for size in sorted({1, setting.batch_size}):
         for path in paths:
             rows[path][f"train@{size}"] = training(setting, path, size, iters)
+    gflop = {"inference": flops_of(lambda: build(setting, True).eval()(make_batch(setting, 1)))}
+    for size in sorted({1, setting.batch_size}):
+        gflop[f"train@{size}"] = flops_of(lambda: _forward_backward(setting, size))
+    for path in paths:
+        step, forward_backward = dualcross_step(setting, path)
+        rows[path]["dualcross@1"] = fastest(step, iters)
+        if "dualcross@1" not in gflop:
+            gflop["dualcross@1"] = flops_of(forward_backward)
     columns = list(rows[paths[0]])
     print("   ms (others' CPU %)" + "".join(f"{c:>20s}" for c in columns))
     for path in paths:
         print(f"   {path:17s}" + "".join(f"{rows[path][c].seconds * 1e3:13.1f} ({rows[path][c].others:3.0%})"
                                         for c in columns))
-    if setting.name == "paper":
-        print(f"   {'official code':17s}" + "".join(f"{OFFICIAL_S[c] * 1e3:13.1f}{'':7s}" if c in OFFICIAL_S
-                                                    else f"{'':20s}" for c in columns))
+    print(f"   {'GFLOP':17s}" + "".join(f"{gflop[c]:13.1f}{'':7s}" for c in columns))
+    for path in paths:
+        print(f"   {'GFLOP/s ' + path:17s}" + "".join(f"{gflop[c] / rows[path][c].seconds:13.1f}{'':7s}"
+                                                      for c in columns))
     for path in paths[1:]:
         print(f"   {'naive / ' + path:17s}" + "".join(
             f"{rows['naive'][c].seconds / rows[path][c].seconds:12.2f}x{'':7s}" for c in columns))
-    if setting.name == "paper":
-        print(f"   {'official / fast':17s}" + "".join(
-            f"{OFFICIAL_S[c] / rows['fast'][c].seconds:12.2f}x{'':7s}" if c in OFFICIAL_S else f"{'':20s}"
-            for c in columns))
     for path in paths[1:]:
         diff = (logits[path] - logits["naive"]).abs().max().item()
         scale = logits["naive"].abs().max().item()
@@ -216,6 +273,8 @@ def main(argv: list[str] | None = None) -> None:
     paths = ["naive", "fast"] + (["fast+bf16"] if args.bf16 else [])
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, fastest of {args.iters} "
           f"after 1 warm-up; load average {os.getloadavg()[0]:.2f}")
+    print(f"matrix multiply 2048^3 on this machine: fp32 {matmul_rate(torch.float32):.0f} GFLOP/s, "
+          f"bf16 {matmul_rate(torch.bfloat16):.0f} GFLOP/s")
     for name in args.only or list(SETTINGS):
         run_setting(SETTINGS[name], paths, args.iters)
     print(f"\nload average at the end {os.getloadavg()[0]:.2f}")

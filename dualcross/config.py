@@ -12,6 +12,7 @@ name keys that exist at the top level.
 from __future__ import annotations
 
 import dataclasses
+import math
 import sys
 import types
 import typing
@@ -43,18 +44,21 @@ NUSCENES_LOCATIONS = ("boston-seaport", "singapore-onenorth", "singapore-queenst
 
 @dataclass(frozen=True)
 class SceneGroup:
-    """A number of synthetic scenes sharing their domain factors."""
+    """Synthetic scenes sharing their domain factors: ``train`` of them are driven in the map's
+    training region and ``val`` in its held-out validation region (WorldConfig.val_region)."""
 
     dataset: Literal["nuscenes", "lyft"]
     location: str
     night: bool
     rain: bool
-    count: int
+    train: int
+    val: int
 
     def validate(self, key: str) -> list[str]:
         problems = []
-        if self.count < 0:
-            problems.append(f"{key}.count: must be >= 0, got {self.count}")
+        for name in ("train", "val"):
+            if getattr(self, name) < 0:
+                problems.append(f"{key}.{name}: must be >= 0, got {getattr(self, name)}")
         if self.dataset == "nuscenes" and self.location not in NUSCENES_LOCATIONS:
             problems.append(f"{key}.location: a nuScenes location is one of {list(NUSCENES_LOCATIONS)}, "
                             f"got {self.location!r}")
@@ -85,13 +89,31 @@ class WorldConfig:
     image_scale: float              # render size relative to the native sensor (1600x900, 1920x1080)
     lidar_azimuth_step_deg: float
     map_size_m: float
+    val_region: float               # the map's x beyond this fraction of map_size_m is the val region
+    region_margin_m: float          # ego positions stay this far from the train/val boundary
     illumination: Severity          # night
     weather: Severity               # rain
     city: Severity                  # Boston-like vs Singapore-like style distance
     rig: Severity                   # nuScenes-like vs Lyft-like sensor rig distance
 
+    def regions(self) -> dict[str, tuple[float, float]]:
+        """{"train": (x_lo, x_hi), "val": (x_lo, x_hi)}: the map-frame x range of the ego's drives
+        of each split. Roads run within 25 m of the map edge (world.roads)."""
+        edge, cut = 25.0, self.val_region * self.map_size_m
+        return {"train": (edge, cut - self.region_margin_m),
+                "val": (cut + self.region_margin_m, self.map_size_m - edge)}
+
     def validate(self, key: str) -> list[str]:
         problems = []
+        if not 0.2 <= self.val_region <= 0.8:
+            problems.append(f"{key}.val_region: expected a fraction in [0.2, 0.8], got {self.val_region}")
+        elif self.region_margin_m < 0:
+            problems.append(f"{key}.region_margin_m: must be >= 0, got {self.region_margin_m}")
+        else:
+            for split, (lo, hi) in self.regions().items():
+                if hi - lo < 40.0:
+                    problems.append(f"{key}: the {split} region is x in [{lo:.0f}, {hi:.0f}] m, under the "
+                                    f"40 m a drive needs; raise map_size_m or lower region_margin_m")
         for i, group in enumerate(self.scenes):
             problems += group.validate(f"{key}.scenes[{i}]")
         for name in ("samples_per_scene", "sweeps_per_keyframe"):
@@ -150,15 +172,24 @@ class LabelConfig:
     classes: list[Literal["vehicle", "road", "lane"]]
     road_layers: list[Literal["road_segment", "lane", "drivable_area"]]
     lane_layers: list[Literal["road_divider", "lane_divider"]]
+    require_map: bool               # nuScenes data must have the map expansion for road / lane
+                                    # (a missing map file is an error); false: no map, vehicles only
 
 
 @dataclass(frozen=True)
 class DepthGTConfig:
+    """The ``depth_gt`` stage's training cache (dualcross.data.cache)."""
+
     nsweeps: int
     min_distance: float             # LiDAR points closer than this (m, sensor frame xy) are removed
+    image_scale: float              # camera images are stored decoded at this fraction of their
+                                    # native size (enough for the widest augmentation scale)
 
     def validate(self, key: str) -> list[str]:
-        return [] if 1 <= self.nsweeps <= 10 else [f"{key}.nsweeps: expected 1..10, got {self.nsweeps}"]
+        problems = [] if 1 <= self.nsweeps <= 10 else [f"{key}.nsweeps: expected 1..10, got {self.nsweeps}"]
+        if not 0.05 <= self.image_scale <= 1.0:
+            problems.append(f"{key}.image_scale: expected a fraction in [0.05, 1], got {self.image_scale}")
+        return problems
 
 
 @dataclass(frozen=True)
@@ -247,9 +278,21 @@ class TrainConfig:
     log_every: int                  # steps between logged loss parts
     checkpoint_every: int           # steps between checkpoints (the last step always writes one)
     num_workers: int                # DataLoader workers per domain (batches do not depend on it)
+    device: Literal["auto", "cpu", "cuda"]   # auto: CUDA when torch sees a GPU, else the CPU
+    threads: int                    # torch intra-op threads of a training process (results are
+                                    # bit-identical for a fixed count, not across counts)
+    precision: Literal["fp32", "bf16", "auto"]   # autocast of forward passes (losses, BN statistics,
+                                    # optimizer in fp32); auto = bf16 where the CPU has AMX /
+                                    # AVX512-BF16 or on CUDA, else fp32 (dualcross.runtime)
+    max_loss_ratio: float           # stop as diverged when the loss exceeds this times its first
+                                    # logged window (non-finite values always stop)
 
     def validate(self, key: str) -> list[str]:
         problems = []
+        if self.threads < 1:
+            problems.append(f"{key}.threads: must be >= 1, got {self.threads}")
+        if self.max_loss_ratio <= 1:
+            problems.append(f"{key}.max_loss_ratio: must be > 1, got {self.max_loss_ratio}")
         for name in ("teacher_steps", "student_steps", "teacher_batch_size", "student_batch_size",
                      "log_every", "checkpoint_every"):
             if getattr(self, name) < 1:
@@ -278,12 +321,16 @@ class EvalConfig:
     ranges_m: tuple[float, float]   # near / mid / far split: cell-centre max(|x|, |y|) <= r1 is near,
                                     # <= r2 mid, else far (the official square masks: 15, 30 m)
     pictures: int                   # target-val samples rendered as prediction pictures
-    fps_iterations: int             # timed batch-1 forward passes for the FPS number
-    bf16: bool                      # also evaluate target val under CPU bf16 autocast (IoU change)
+    fps_iterations: int             # timed batch-1 forward passes (speed goes to MLflow only)
+    precision: Literal["fp32", "bf16", "auto"]   # autocast of the evaluation forward passes
+    device: Literal["auto", "cpu", "cuda"]
+    threads: int                    # torch intra-op threads
     num_workers: int                # DataLoader workers
 
     def validate(self, key: str) -> list[str]:
         problems = []
+        if self.threads < 1:
+            problems.append(f"{key}.threads: must be >= 1, got {self.threads}")
         if self.batch_size < 1 or self.fps_iterations < 1 or self.pictures < 0 or self.num_workers < 0:
             problems.append(f"{key}: batch_size and fps_iterations must be >= 1, pictures and "
                             f"num_workers >= 0")
@@ -313,7 +360,7 @@ class TrackingConfig:
 @dataclass(frozen=True)
 class Params:
     profile: str
-    seed: int
+    seeds: list[int]
     lambda_T: float
     lambda_dp: float
     lambda_D1: float
@@ -336,6 +383,10 @@ class Params:
 
     def validate(self, key: str) -> list[str]:
         problems = []
+        if not self.seeds:
+            problems.append("seeds: list at least one training seed")
+        elif len(set(self.seeds)) != len(self.seeds) or min(self.seeds) < 0:
+            problems.append(f"seeds: expected distinct non-negative integers, got {self.seeds}")
         for name in ("lambda_T", "lambda_dp", "lambda_D1", "lambda_D2"):
             if getattr(self, name) < 0:
                 problems.append(f"{name}: a loss weight must be >= 0, got {getattr(self, name)}")
@@ -356,6 +407,13 @@ class Params:
         if self.source.dataset == "synthetic" and self.depth_gt.nsweeps > self.world.sweeps_per_keyframe + 1:
             problems.append(f"depth_gt.nsweeps: {self.depth_gt.nsweeps} sweeps need world.sweeps_per_keyframe "
                             f">= {self.depth_gt.nsweeps - 1}, got {self.world.sweeps_per_keyframe}")
+        half = max(abs(v) for v in (*self.grid.xbound[:2], *self.grid.ybound[:2]))
+        if self.source.dataset == "synthetic" and self.world.region_margin_m < half:
+            problems.append(f"world.region_margin_m: {self.world.region_margin_m} m is less than the BEV grid's "
+                            f"half extent ({half} m), so train and val drives could label the same street")
+        if self.source.dataset != "synthetic" and not (self.source.nuscenes_root or self.source.lyft_root):
+            problems.append(f"source: dataset {self.source.dataset!r} reads real data; set source.nuscenes_root "
+                            f"and/or source.lyft_root")
         return problems
 
 
@@ -418,6 +476,9 @@ def _convert(value: Any, tp, key: str, problems: list[str]) -> Any:
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             problems.append(f"{key}: expected a number, got {value!r}")
+            return None
+        if not math.isfinite(value):
+            problems.append(f"{key}: expected a finite number, got {value!r}")
             return None
         return float(value)
     if tp is str:

@@ -2,7 +2,7 @@
 
 * **IoU** per class at probability 0.5 (logit > 0), as the official ``get_val_info``: Sigma
   intersection / Sigma union over every pixel of every sample of the split, not a mean of
-  per-sample IoUs (reference-code.md 6). Samples whose class is unlabelled (``bev_valid`` False:
+  per-sample IoUs (docs/official-code.md §6). Samples whose class is unlabelled (``bev_valid`` False:
   Lyft's road and lane) are left out of that class. None when a class has no valid sample or
   an empty union. Values are fractions in [0, 1].
 * **Near / mid / far** (the official ``viz_bad_samples`` square masks): a cell is *near* when
@@ -13,8 +13,12 @@
   cells of -Sigma_d alpha_d log p_d, alpha the LiDAR distribution (the depth_gt of the batch).
   Our cache has LiDAR on every split, so it is given on target and source val; None for a network
   that takes its depth from LiDAR.
-* **Size and speed**: parameters of the deployed network (no discriminators, no teacher) and
-  batch-1 inference FPS (inference mode, channels-last, cached pooling index).
+* **Size and speed**: parameters of the deployed network (no discriminators, no teacher) go
+  into the metrics; batch-1 inference speed (inference mode, channels-last, cached pooling index)
+  is a timing, so it is printed and logged to MLflow, never written into a DVC output.
+
+Forward passes run under the params' evaluation precision (``eval.precision``, dualcross.runtime).
+A non-finite logit stops the evaluation naming the model: no NaN reaches a metrics file.
 """
 from __future__ import annotations
 
@@ -103,14 +107,21 @@ def depth_ce_totals(output: NetOutput, batch: Batch) -> tuple[float, int]:
 
 
 def evaluate_split(network: LiftSplatNet, loader, classes: list[str], grid: GridConfig,
-                   ranges_m: tuple[float, float], bf16: bool = False) -> dict:
-    """IoUs and depth CEE of ``network`` over every batch of ``loader``."""
+                   ranges_m: tuple[float, float], autocast=None) -> dict:
+    """IoUs and depth CEE of ``network`` over every batch of ``loader``; ``autocast`` () -> the
+    forward passes' autocast context (None: fp32)."""
+    import contextlib
     network.eval()
     totals = IouTotals(list(classes), region_masks(grid, ranges_m))
     ce_sum, ce_cells, samples = 0.0, 0, 0
-    with torch.inference_mode(), torch.autocast("cpu", torch.bfloat16, enabled=bf16):
+    device = next(network.parameters()).device
+    with torch.inference_mode(), (autocast or contextlib.nullcontext)():
         for batch in loader:
+            batch = batch.to(device, non_blocking=True)
             output = network(batch)
+            if not torch.isfinite(output.logits).all():
+                raise FloatingPointError(f"non-finite BEV logits on samples {batch.tokens}: the model is "
+                                         f"broken (diverged training?); no metrics written")
             totals.update(output.logits.float(), batch.bev, batch.bev_valid)
             if output.depth_logits is not None:
                 s, c = depth_ce_totals(output, batch)
@@ -120,21 +131,23 @@ def evaluate_split(network: LiftSplatNet, loader, classes: list[str], grid: Grid
             "depth_cee": ce_sum / ce_cells if ce_cells else None}
 
 
-def measure_speed(network: LiftSplatNet, batch: Batch, iterations: int) -> dict:
-    """Parameters (millions) and batch-1 inference speed of the deployed network."""
+def measure_speed(network: LiftSplatNet, batch: Batch, iterations: int, autocast=None) -> dict:
+    """Batch-1 inference speed of the deployed network (a timing: MLflow and stdout only)."""
+    import contextlib
     network.eval()
     one = Batch(**{k: (v[:1] if torch.is_tensor(v) else v[:1]) if v is not None else None
-                   for k, v in vars(batch).items()})
+                   for k, v in vars(batch).items()}).to(next(network.parameters()).device)
     times = []
-    with torch.inference_mode():
+    with torch.inference_mode(), (autocast or contextlib.nullcontext)():
         network(one)                                                           # warm-up
         for _ in range(iterations):
             start = time.perf_counter()
             network(one)
+            if one.images.is_cuda:
+                torch.cuda.synchronize()
             times.append(time.perf_counter() - start)
     seconds = statistics.median(times)
-    return {"params_m": count_parameters(network) / 1e6, "ms_per_sample": seconds * 1e3,
-            "fps": 1.0 / seconds, "threads": torch.get_num_threads()}
+    return {"ms_per_sample": seconds * 1e3, "fps": 1.0 / seconds, "threads": torch.get_num_threads()}
 
 
 def iou_change(reference: dict, other: dict) -> dict[str, float | None]:
@@ -151,20 +164,22 @@ def picture_indices(size: int, count: int) -> list[int]:
 
 
 def prediction_pictures(network: LiftSplatNet, dataset, count: int, classes: list[str],
-                        out_dir, header: str) -> list:
+                        out_dir, header: str, autocast=None) -> list:
     """Render ``count`` samples of ``dataset`` (cameras + predicted BEV + ground truth) as PNGs
     named after their sample tokens; returns the paths."""
     from pathlib import Path
 
     from dualcross.data.dataset import collate
     from dualcross.viz import denormalise, prediction_sheet, save_rgb
+    import contextlib
     network.eval()
     out_dir = Path(out_dir)
     paths = []
     for index in picture_indices(len(dataset), count):
         sample = dataset[index]
-        with torch.inference_mode():
-            logits = network(collate([sample])).logits[0].float()                 # (K, X, Y)
+        with torch.inference_mode(), (autocast or contextlib.nullcontext)():
+            batch = collate([sample]).to(next(network.parameters()).device)
+            logits = network(batch).logits[0].float().cpu()                       # (K, X, Y)
         pred = (logits > 0).numpy().astype(np.float32)
         record = dataset.cache.samples[dataset.ids[index]]
         titles = [c["channel"].replace("CAM_", "") for c in record["cameras"]]
@@ -193,18 +208,22 @@ def evaluate_run(run_dir, splits_dir, cache_root, out_dir, current, stage: str =
     from pathlib import Path
 
     from dualcross import tracking
+    from dualcross.runtime import configure
     from dualcross.train.data import eval_loader, load_manifest, make_dataset, source_focal
     from dualcross.train.run import checkpoint_of, load_network, write_json
     out_dir = Path(out_dir)
     metrics_path = Path(metrics_path) if metrics_path else out_dir / "metrics.json"
     cfg, experiment = current.eval, current.tracking.experiment
+    runtime = configure(cfg.threads, cfg.precision, cfg.device)
     network, params, info = load_network(run_dir, cache_geometry=True, current=current)
-    tags = tracking.run_tags(stage, info["shift"], info["method"], info["profile"], info["seed"])
-    trained = {k: v for k, v in dataclasses.asdict(params).items() if k not in ("profiles", "eval", "tracking")}
+    seed = info["seed"]
+    tags = tracking.run_tags(stage, info["shift"], info["method"], info["profile"], seed)
+    tags.update({"checkpoint": tracking.repo_relative(checkpoint_of(run_dir, info)), **runtime.describe()})
+    trained = {k: v for k, v in dataclasses.asdict(params).items()
+               if k not in ("profiles", "eval", "tracking", "seeds")}
     with tracking.start_run(experiment=experiment, stage=stage, name=f"{stage}/{info['shift']}/{info['method']}",
-                            tags=tags, params={**trained, "eval": dataclasses.asdict(cfg)}) as run:
-        run.set_tags({"checkpoint": str(checkpoint_of(run_dir, info))})
-        network = network.to(memory_format=torch.channels_last)
+                            tags=tags, params={**trained, "seed": seed, "eval": dataclasses.asdict(cfg)}) as run:
+        network = network.to(runtime.device, memory_format=torch.channels_last)
         manifest = load_manifest(splits_dir, info["shift"])
         paint = info["network"] == "input_fusion"
         classes = list(params.labels.classes)
@@ -212,30 +231,29 @@ def evaluate_run(run_dir, splits_dir, cache_root, out_dir, current, stage: str =
                                  source_focal(cache_root, manifest, params)),
                   "source_val": (manifest["source"], manifest["source_val"], 0, None)}
         metrics: dict = {"shift": info["shift"], "method": info["method"], "profile": info["profile"],
-                         "seed": info["seed"], "dataset": info["dataset"], "classes": classes}
+                         "seed": seed, "dataset": info["dataset"], "classes": classes,
+                         "precision": runtime.precision, "params_m": count_parameters(network) / 1e6}
         datasets = {}
         for name, (domain, scenes, label, focal) in splits.items():
             if not scenes:
                 metrics[name] = None
                 continue
             datasets[name] = make_dataset(cache_root, domain, scenes, params, train=False, label=label,
-                                          with_paint=paint, focal=focal)
+                                          seed=seed, with_paint=paint, focal=focal)
             loader = eval_loader(datasets[name], cfg.batch_size, cfg.num_workers)
-            metrics[name] = evaluate_split(network, loader, classes, params.grid, cfg.ranges_m)
+            metrics[name] = evaluate_split(network, loader, classes, params.grid, cfg.ranges_m, runtime.autocast)
         target = datasets["target_val"]
-        if cfg.bf16:
-            loader = eval_loader(target, cfg.batch_size, cfg.num_workers)
-            bf16 = evaluate_split(network, loader, classes, params.grid, cfg.ranges_m, bf16=True)
-            metrics["target_val_bf16"] = bf16
-            metrics["bf16_iou_change"] = iou_change(metrics["target_val"], bf16)
         first = next(iter(eval_loader(target, 1)))
-        metrics.update(measure_speed(network, first, cfg.fps_iterations))
-        header = f"{info['method']}  {info['shift']}  target val ({manifest['target']})"
+        speed = measure_speed(network, first, cfg.fps_iterations, runtime.autocast)
+        header = f"{info['method']}  {info['shift']}  seed {seed}  target val ({manifest['target']})"
         shutil.rmtree(out_dir / "pictures", ignore_errors=True)
-        pictures = prediction_pictures(network, target, cfg.pictures, classes, out_dir / "pictures", header)
+        pictures = prediction_pictures(network, target, cfg.pictures, classes, out_dir / "pictures", header,
+                                       runtime.autocast)
         write_json(metrics_path, metrics)
-        run.log_metrics({k: v for k, v in metrics.items() if k not in ("seed",)})
+        run.log_metrics({**{k: v for k, v in metrics.items() if k not in ("seed",)}, **speed})
         run.log_artifact(metrics_path)
         if pictures:
             run.log_artifact(out_dir / "pictures", "pictures")
+    print(f"{info['method']} {info['shift']} seed {seed}: {speed['ms_per_sample']:.1f} ms per sample at batch 1 "
+          f"({speed['fps']:.0f} FPS, {runtime.precision}, {speed['threads']} thread(s))")
     return metrics

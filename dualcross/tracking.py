@@ -5,7 +5,7 @@
   (set by DVC for stage commands) or the nearest folder above the working directory holding
   ``dvc.yaml`` or ``.git``; a queued / temp experiment's workspace ``<repo>/.dvc/tmp/exps/<tmp>``
   maps back to ``<repo>``, so its runs land in the main store and are not deleted with the temp
-  copy (environment.md 4). Artifacts of a sqlite store go to ``mlruns/`` beside its database.
+  copy (runs logged there were lost with the copy). Artifacts of a sqlite store go to ``mlruns/`` beside its database.
 * **Experiment.** One per project: ``tracking.experiment`` in params.
 * **One run per stage execution**, named ``<stage>/<shift>/<method>``, with the params flattened
   (``train.lr``, ``lambda_T``, ...), the per-step loss parts and learning rate, the final metrics,
@@ -15,6 +15,10 @@
 * **Unreachable store:** :func:`start_run` opens the experiment before any training and raises
   :class:`TrackingError` saying what to do. Later failures (a server that goes away mid-run)
   only warn: the losses are in the CSV file either way, and hours of training are never lost.
+* **Resume.** A training run keeps its MLflow run id in a small sidecar file beside its run
+  folder. A training that resumes from a checkpoint reopens that run (status back to RUNNING,
+  tagged ``resumed_from_step``), so one training is one MLflow run with the whole curve; a run
+  left RUNNING by a killed training that is not resumed is marked KILLED.
 * ``DUALCROSS_TRACKING=off`` skips MLflow entirely (the CSV is still written).
 
 The per-step values also go to a CSV file (``step`` first), which the stage declares as a DVC
@@ -59,6 +63,16 @@ def store_root(start: Path | None = None) -> Path:
         if parts[i:i + 3] == (".dvc", "tmp", "exps"):
             return Path(*parts[:i])
     return here
+
+
+def repo_relative(path: Path) -> str:
+    """``path`` relative to the repository root (tags never hold absolute paths)."""
+    path = Path(path).resolve()
+    code = Path(os.environ.get("DVC_ROOT") or store_root()).resolve()
+    try:
+        return str(path.relative_to(code))
+    except ValueError:
+        return os.path.relpath(path, code)
 
 
 def tracking_uri() -> str:
@@ -265,7 +279,7 @@ def _store_lock(uri: str):
     """An exclusive lock beside a sqlite store (``<db>.lock``) while a run opens it: the first
     use of a new database creates its tables, and two queue workers doing that at once fail
     ("table _alembic_tmp_tags already exists", seen with ``dvc queue start -j 2``). Logging into
-    an existing database from several processes is fine (environment.md 4) and is not locked."""
+    an existing database from several processes works and is not locked."""
     database = _sqlite_path(uri)
     if database is None:
         yield
@@ -280,10 +294,40 @@ def _store_lock(uri: str):
             fcntl.flock(handle, fcntl.LOCK_UN)
 
 
+def _read_sidecar(path: Path | None) -> dict:
+    if path is None or not Path(path).is_file():
+        return {}
+    try:
+        return json.loads(Path(path).read_text())
+    except ValueError:
+        return {}
+
+
+def _reopen(client, sidecar: dict, uri: str, fingerprint: str | None, resume_from: int) -> str | None:
+    """The run id to continue when a training resumes under the same store and fingerprint;
+    otherwise marks a run the sidecar left RUNNING as KILLED and returns None."""
+    run_id = sidecar.get("run_id")
+    if not run_id or sidecar.get("uri") != uri:
+        return None
+    try:
+        status = client.get_run(run_id).info.status
+    except Exception:
+        return None
+    if resume_from > 0 and sidecar.get("fingerprint") == fingerprint:
+        client.update_run(run_id, status="RUNNING")
+        return run_id
+    if status == "RUNNING":
+        client.set_terminated(run_id, "KILLED")
+    return None
+
+
 def start_run(*, experiment: str, stage: str, name: str, tags: Mapping[str, str],
-              params: Mapping[str, Any] | None = None, csv_path: Path | None = None) -> Run:
+              params: Mapping[str, Any] | None = None, csv_path: Path | None = None,
+              sidecar: Path | None = None, resume_from: int = 0, fingerprint: str | None = None) -> Run:
     """Open the store and the experiment, then start a run; raises TrackingError (before any
-    training) when the store cannot be used."""
+    training) when the store cannot be used. With ``sidecar`` (a training), a training resumed
+    from step ``resume_from`` > 0 with the same ``fingerprint`` continues the run the sidecar
+    names (module docstring), and the sidecar is rewritten with the run's id."""
     if os.environ.get("DUALCROSS_TRACKING", "").lower() in ("off", "0", "false"):
         return Run(None, None, csv_path, name)
     explicit = bool(os.environ.get("MLFLOW_TRACKING_URI", "").strip())
@@ -292,19 +336,32 @@ def start_run(*, experiment: str, stage: str, name: str, tags: Mapping[str, str]
     os.environ.setdefault("MLFLOW_HTTP_REQUEST_MAX_RETRIES", "2")
     os.environ.setdefault("MLFLOW_HTTP_REQUEST_TIMEOUT", "15")
     mlflow = _mlflow()
+    previous = _read_sidecar(sidecar)
     try:
         with _store_lock(uri):
             client = mlflow.MlflowClient(tracking_uri=uri)
             experiment_id = _experiment_id(client, experiment, uri)
-            run = client.create_run(experiment_id, run_name=name, tags={"stage": stage, **tags})
+            run_id = _reopen(client, previous, uri, fingerprint, resume_from) if sidecar else None
+            if run_id is None:
+                extra = {"previous_run_id": previous["run_id"]} if previous.get("run_id") and resume_from else {}
+                run_id = client.create_run(experiment_id, run_name=name,
+                                           tags={"stage": stage, **tags, **extra}).info.run_id
+                fresh = True
+            else:
+                fresh = False
     except Exception as err:
         hint = ("check the server or unset MLFLOW_TRACKING_URI to use the local store"
                 if explicit else "check that the repo root is writable")
         raise TrackingError(f"MLflow tracking store {uri} cannot be used ({type(err).__name__}: {err}); "
                             f"{hint}, or set DUALCROSS_TRACKING=off to train without MLflow") from err
-    tracked = Run(client, run.info.run_id, csv_path, name)
-    if params:
+    if sidecar is not None:
+        Path(sidecar).parent.mkdir(parents=True, exist_ok=True)
+        Path(sidecar).write_text(json.dumps({"run_id": run_id, "uri": uri, "fingerprint": fingerprint}) + "\n")
+    tracked = Run(client, run_id, csv_path, name)
+    if fresh and params:
         tracked.log_params(params)
+    elif not fresh:
+        tracked.set_tags({**tags, "resumed_from_step": str(resume_from)})
     return tracked
 
 

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Create .venv and install dualcross with its pinned dependencies (idempotent: a stamp file
 # skips the work when nothing changed). The devkits go in with --no-deps: nuscenes-devkit pins
-# numpy<2 and lyft-dataset-sdk pulls the GUI build of OpenCV (../shared/reference/environment.md).
+# numpy<2 and lyft-dataset-sdk pulls the GUI build of OpenCV.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-python3}

@@ -10,6 +10,7 @@ def add_run_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--splits", required=True, help="split manifests folder (stage split)")
     ap.add_argument("--cache", required=True, help="depth-GT cache folder (stage depth_gt)")
     ap.add_argument("--shift", required=True)
+    ap.add_argument("--seed", type=int, required=True, help="the training seed (one of params `seeds`)")
     ap.add_argument("--out", required=True, help="run folder")
     ap.add_argument("--losses", default=None, help="per-step CSV (default <out>/losses.csv)")
     ap.add_argument("--train-metrics", default=None, help="summary JSON (default <out>/train_metrics.json)")

@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-import cv2
+import numpy as np
 
 from dualcross.config import load
 from dualcross.data.cache import Cache
@@ -48,8 +48,12 @@ def main(argv: list[str] | None = None) -> int:
             seen.add(name)
             images, titles = [], []
             for c, cam in enumerate(rec["cameras"]):
-                img = cv2.imread(str(cache.root / cam["filename"]))[..., ::-1]
-                images.append(points_on_image(img, cache.camera_points(i, c)[::4]))
+                img = cache.image(i, c)
+                native = cam["width"], cam["height"]
+                uvd = cache.camera_points(i, c)[::4].copy()
+                uvd[:, 0] = (uvd[:, 0] + 0.5) * img.shape[1] / native[0] - 0.5      # native -> stored pixels
+                uvd[:, 1] = (uvd[:, 1] + 0.5) * img.shape[0] / native[1] - 0.5
+                images.append(points_on_image(np.ascontiguousarray(img), uvd))
                 titles.append(cam["channel"])
             bev = bev_picture(cache.labels(i), list(params.labels.classes), scale=1, cell_m=params.grid.xbound[2])
             sheet = contact_sheet(images, titles, bev, f"{name}  scene {rec['scene']}  \"{rec['description']}\"  ({rec['location']})")

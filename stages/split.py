@@ -4,7 +4,11 @@ It writes the manifest of every shift the data can build, not only of the config
 the ``depth_gt`` cache is built for the scenes of all manifests, so that editing ``shifts`` (or
 ``dvc exp run -S 'shifts=[day2night]'``) re-runs this stage in seconds with the same outputs and
 nothing upstream of the teachers. A configured shift with an empty part is an error; another
-shift the data cannot build is skipped with a note."""
+shift the data cannot build is skipped with a note.
+
+Every manifest written is validated (dualcross.data.splits.validate_manifest): a scene in two of
+source_train / source_val / target_train / target_val, or a progressive phase scene outside the
+target part it is cut from, stops the stage naming the shift and the scenes."""
 from __future__ import annotations
 
 import argparse
@@ -12,13 +16,22 @@ import json
 from dataclasses import asdict
 from pathlib import Path
 
-from dualcross.config import load
-from dualcross.data.devkit import official_nuscenes_split
+from dualcross.config import Params, load
+from dualcross.data.devkit import DataError, official_nuscenes_split
 from dualcross.data.sources import open_datasets
-from dualcross.data.splits import SHIFTS, build_manifest, check_real_counts
+from dualcross.data.splits import (SHIFTS, Manifest, SceneInfo, build_manifest, check_real_counts,
+                                   dataset_of_domain, validate_manifest)
+from dualcross.world.generate import WORLD_SPLIT
 
 
-def nuscenes_split_names(manifest) -> dict[str, list[str]]:
+class SplitError(SystemExit):
+    """The split stage refuses the data (the message says why)."""
+
+    def __init__(self, message: str):
+        super().__init__(f"split: {message}")
+
+
+def nuscenes_split_names(manifest: Manifest) -> dict[str, list[str]]:
     """The manifest as nuScenes-style named splits (names that do not clash with the devkit's)."""
     out = {}
     for part in ("source_train", "source_val", "target_train", "target_val"):
@@ -29,6 +42,39 @@ def nuscenes_split_names(manifest) -> dict[str, list[str]]:
     return out
 
 
+def division_lists(params: Params, datasets: dict) -> dict[str, list[str]] | None:
+    """The train/val lists of the data: the world's own split (synthetic), the devkit's official
+    split of the nuScenes version (real), None for real Lyft only (block rule)."""
+    if params.source.dataset == "synthetic":
+        lists = {"train": [], "val": []}
+        for kind, data in datasets.items():
+            path = data.root / WORLD_SPLIT
+            if not path.is_file():
+                raise SplitError(f"{path} is missing; regenerate the world (dvc repro world)")
+            try:
+                split = json.loads(path.read_text())
+                lists["train"] += split["train"]
+                lists["val"] += split["val"]
+            except (ValueError, KeyError, TypeError) as err:
+                raise SplitError(f"{path}: expected {{\"train\": [...], \"val\": [...]}} ({err})") from err
+        return lists
+    if "nuscenes" in datasets:
+        return official_nuscenes_split(datasets["nuscenes"].version)
+    return None
+
+
+def check_shift_data(params: Params, datasets: dict) -> None:
+    """Every configured shift's datasets are present (real data can hold nuScenes or Lyft alone)."""
+    for name in params.shifts:
+        shift = SHIFTS[name]
+        for domain in (shift.source, shift.target):
+            kind = dataset_of_domain(domain)
+            if kind not in datasets:
+                root = "source.nuscenes_root" if kind == "nuscenes" else "source.lyft_root"
+                raise SplitError(f"shift {name} needs the {kind} dataset ({domain}), which this run does not "
+                                 f"read: set {root} in params.yaml, or remove {name} from `shifts`")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--params", default="params.yaml")
@@ -37,27 +83,38 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     params = load(args.params)
     datasets = open_datasets(Path(args.world))
-    scenes = [s for d in datasets.values() for s in d.scenes()]
+    check_shift_data(params, datasets)
+    scenes: list[SceneInfo] = [s for d in datasets.values() for s in d.scenes()]
     real = params.source.dataset != "synthetic"
-    official = official_nuscenes_split() if real and "nuscenes" in datasets else None
-    if real:
-        problems = check_real_counts(scenes, official)
-        if problems:
-            raise SystemExit("split: the rules do not reproduce the paper's scene counts on this data:\n  "
-                             + "\n  ".join(problems))
+    lists = division_lists(params, datasets)
+    if real and "nuscenes" in datasets:
+        version = datasets["nuscenes"].version
+        if version == "v1.0-trainval":
+            problems = check_real_counts(scenes, lists)
+            if problems:
+                raise SplitError("the rules do not reproduce the paper's scene counts on this data:\n  "
+                                 + "\n  ".join(problems))
+        else:
+            print(f"split: nuScenes {version}: the paper's scene counts are those of v1.0-trainval; not checked")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     named, counts = {}, {}
     for name in SHIFTS:
-        m = build_manifest(scenes, SHIFTS[name], params.split.hold_out_source_val, official, real)
+        try:
+            m = build_manifest(scenes, SHIFTS[name], params.split.hold_out_source_val, lists, real)
+        except ValueError as err:
+            raise SplitError(f"shift {name}: {err}") from err
         empty = [part for part in ("source_train", "target_train", "target_val") if not getattr(m, part)]
         if empty and name in params.shifts:
             part = empty[0]
-            raise SystemExit(f"split: shift {name} has an empty {part}; the world needs scenes of "
-                             f"domain {m.source if part.startswith('source') else m.target} (world.scenes)")
+            raise SplitError(f"shift {name} has an empty {part}; the data needs scenes of domain "
+                             f"{m.source if part.startswith('source') else m.target} (world.scenes)")
         if empty:
             print(f"split: shift {name} (not in shifts) has an empty {', '.join(empty)}; no manifest")
             continue
+        problems = validate_manifest(m)
+        if problems:
+            raise SplitError("a manifest would leak scenes between its parts:\n  " + "\n  ".join(problems))
         (out / f"{name}.json").write_text(json.dumps(asdict(m), indent=1))
         named.update(nuscenes_split_names(m))
         counts[name] = {part: len(getattr(m, part)) for part in ("source_train", "source_val", "target_train", "target_val")}

@@ -1,9 +1,10 @@
 """Stage `student`: train a method on a shift (source labels + LiDAR, target images only).
 
 The teacher a method distils from (``dualcross``: the LiDAR teacher, ``input_fusion_teacher``:
-the input-fusion teacher) and the one ``oracle`` evaluates (nothing is trained: the folder gets a
-run.json pointing at the LiDAR teacher's checkpoint) is ``--teacher <run folder>``, or
-``--teachers <folder>`` holding ``<shift>-<teacher method>`` run folders (stage teacher).
+the input-fusion teacher) and the one ``lidar_teacher_on_target`` evaluates (nothing is trained:
+the folder gets a run.json pointing at the LiDAR teacher's checkpoint) is ``--teacher <run
+folder>``, or ``--teachers <folder>`` holding ``<shift>-<teacher method>-<seed>`` run folders
+(stage teacher); every seed has its own teachers.
 ``--objective`` is the method's objective file (stage objective); without it the weights come
 from the top-level ``lambda_*`` params. Writes ``<out>/checkpoint.pt``, ``<out>/run.json``, the
 per-step losses (``--losses``, default ``<out>/losses.csv``) and the training summary
@@ -29,7 +30,7 @@ def teacher_folder(args) -> Path | None:
     if args.teacher:
         return Path(args.teacher)
     if args.teachers:
-        return Path(args.teachers) / f"{args.shift}-{needed}"
+        return Path(args.teachers) / f"{args.shift}-{needed}-{args.seed}"
     raise ValueError(f"method {method.name!r} needs its {needed!r} run: pass --teacher or --teachers")
 
 
@@ -44,10 +45,10 @@ def main(argv: list[str] | None = None) -> int:
     params = load(args.params)
     weights = read_objective(Path(args.objective), args.method) if args.objective else None
     execute(params, args.method, args.shift, Path(args.splits), Path(args.cache), Path(args.out),
-            teacher_folder(args), stage="student", resume=not args.no_resume, stop_after=args.stop_after,
-            weights=weights, losses=args.losses, train_metrics=args.train_metrics)
-    if args.losses and not Path(args.losses).exists():
-        # an evaluate-only method (oracle) trains nothing; its declared curve is empty
+            teacher_folder(args), stage="student", seed=args.seed, resume=not args.no_resume,
+            stop_after=args.stop_after, weights=weights, losses=args.losses, train_metrics=args.train_metrics)
+    if args.losses and get_method(args.method).kind == "evaluate_only":
+        # an evaluate-only method trains nothing; its declared curve is empty
         Path(args.losses).parent.mkdir(parents=True, exist_ok=True)
         Path(args.losses).write_text("step,loss\n")
     return 0

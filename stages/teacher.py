@@ -1,10 +1,11 @@
-"""Stage `teacher`: train a shift's teacher on the source (L_GT only): the LiDAR teacher
-(``--method lidar_teacher``, the default) or the input-fusion teacher (``--method input_fusion``).
+"""Stage `teacher`: train a shift's teacher on the source (L_GT only) with one training seed: the
+LiDAR teacher (``--method lidar_teacher``, the default) or the input-fusion teacher
+(``--method input_fusion``).
 
-Writes ``<out>/checkpoint.pt`` and ``<out>/run.json`` (dualcross.train.run), the per-step losses
-(``--losses``, default ``<out>/losses.csv``, a DVC plot) and the training summary
-(``--train-metrics``, default ``<out>/train_metrics.json``). A killed run restarted with the same
-params and data resumes from its checkpoint."""
+Writes ``<out>/checkpoint.pt``, ``<out>/run.json``, ``<out>/losses.csv`` and
+``<out>/train_metrics.json`` (dualcross.train.run); ``--losses`` / ``--train-metrics`` get copies
+(the DVC plot and metrics files). A killed run restarted with the same params, seed and data
+resumes from its checkpoint."""
 from __future__ import annotations
 
 import argparse
@@ -25,8 +26,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     params = load(args.params)
     execute(params, args.method, args.shift, Path(args.splits), Path(args.cache), Path(args.out), None,
-            stage="teacher", resume=not args.no_resume, stop_after=args.stop_after, losses=args.losses,
-            train_metrics=args.train_metrics)
+            stage="teacher", seed=args.seed, resume=not args.no_resume, stop_after=args.stop_after,
+            losses=args.losses, train_metrics=args.train_metrics)
     return 0
 
 

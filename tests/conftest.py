@@ -63,7 +63,7 @@ def smoke_teacher(smoke_world, tmp_path_factory) -> SmokeTeacher:
     os.environ["DUALCROSS_TRACKING"] = "off"
     try:
         execute(load(smoke_world.params), "lidar_teacher", "boston2singapore", smoke_world.splits,
-                smoke_world.cache, out, None, stage="teacher")
+                smoke_world.cache, out, None, stage="teacher", seed=0)
     finally:
         if before is None:
             os.environ.pop("DUALCROSS_TRACKING")

@@ -116,3 +116,34 @@ def test_pos_weight_is_one_positive_weight_per_class():
     assert "train.pos_weight[1]: must be > 0, got -1.0" in problems(r)
     r["train"]["pos_weight"] = 2.13
     assert any(p.startswith("train.pos_weight") for p in problems(r))
+
+
+def test_non_finite_numbers_are_refused():
+    """YAML's .nan and .inf parse as floats; a loss weight or learning rate must be finite."""
+    r = yaml.safe_load((REPO / "params.yaml").read_text().replace("lambda_T: 1.0", "lambda_T: .nan"))
+    r["profile"] = "paper"                      # the default profile sets its own lr
+    r["train"]["lr"] = float("inf")
+    found = problems(r)
+    assert any(p.startswith("lambda_T: expected a finite number") for p in found)
+    assert any(p.startswith("train.lr: expected a finite number") for p in found)
+
+
+def test_seeds_are_a_list_of_distinct_seeds():
+    r = raw()
+    r["seeds"] = []
+    assert "seeds: list at least one training seed" in problems(r)
+    r["seeds"] = [0, 0]
+    assert any(p.startswith("seeds: expected distinct") for p in problems(r))
+    r = raw()
+    r["seed"] = 0                                   # the old single seed key
+    assert any(p.startswith("seed: unknown key") for p in problems(r))
+
+
+def test_the_val_region_keeps_train_and_val_drives_apart():
+    r = raw()
+    r["world"]["region_margin_m"] = 20.0             # the paper grid reaches 50 m
+    assert any(p.startswith("world.region_margin_m: 20.0 m is less than the BEV grid's half extent")
+               for p in problems(r))
+    r = raw()
+    r["world"]["map_size_m"] = 200.0
+    assert any("region is x in" in p for p in problems(r))

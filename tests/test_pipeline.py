@@ -1,5 +1,6 @@
-"""End to end: the smoke profile through DVC, every stage from `world` to `report`, in a
-temporary copy of the repository."""
+"""End to end: the smoke profile through DVC, every stage from `params` to `report`, run by the
+parallel runner (two stages at a time) in a temporary copy of the repository, with two seeds; then
+plain `dvc repro` finds nothing to do."""
 import json
 import os
 import shutil
@@ -13,7 +14,8 @@ import yaml
 from tests.conftest import REPO
 
 SHIFTS = ["day2night", "nuscenes2lyft"]
-METHODS = ["lss", "dualcross", "oracle"]
+METHODS = ["lss", "dualcross", "lidar_teacher_on_target"]
+SEEDS = [0, 1]
 
 
 def _copy_repo(dst: Path):
@@ -36,7 +38,7 @@ def pipeline(tmp_path_factory):
     root = tmp_path_factory.mktemp("repo")
     _copy_repo(root)
     raw = yaml.safe_load((root / "params.yaml").read_text())
-    raw.update(profile="smoke", shifts=SHIFTS, methods=METHODS)
+    raw.update(profile="smoke", shifts=SHIFTS, methods=METHODS, seeds=SEEDS)
     (root / "params.yaml").write_text(yaml.safe_dump(raw, sort_keys=False))
     env = {**os.environ, "PATH": f"{Path(sys.executable).parent}:{os.environ['PATH']}",
            "MLFLOW_TRACKING_URI": f"sqlite:///{root / 'mlflow.db'}", "MLFLOW_DISABLE_TELEMETRY": "true",
@@ -45,29 +47,36 @@ def pipeline(tmp_path_factory):
     for cmd in (["git", "init", "-q"], ["git", "add", "-A"],
                 ["git", "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "smoke"]):
         _run(cmd, root, env)
-    log = _run([sys.executable, "-m", "dvc", "repro"], root, env)
+    log = _run([sys.executable, "-m", "dualcross.runner", "-j", "2"], root, env)
     return root, env, log
 
 
 def test_every_stage_ran(pipeline):
     root, env, log = pipeline
-    for stage in ("world", "split", "depth_gt", "teacher@day2night-lidar_teacher", "student@day2night-dualcross",
-                  "evaluate@nuscenes2lyft-oracle", "report"):
-        assert f"Running stage '{stage}'" in log
+    for stage in ("params", "world", "split", "depth_gt", "teacher@day2night-lidar_teacher-0",
+                  "student@day2night-dualcross-1", "evaluate@nuscenes2lyft-lidar_teacher_on_target-0", "report"):
+        assert f"runner: {stage} done" in log, log[-3000:]
 
 
 def test_results_have_every_shift_and_method(pipeline):
     root, _, _ = pipeline
     records = json.loads((root / "reports" / "results.json").read_text())
     fields = {"table", "shift", "method", "class", "split", "metric", "value", "seed", "profile", "dataset"}
-    assert records and all(set(r) == fields for r in records)
+    per_seed = [r for r in records if r["seed"] is not None]
+    aggregates = [r for r in records if r["seed"] is None]
+    assert per_seed and all(set(r) == fields for r in per_seed)
+    assert aggregates and all(set(r) == fields | {"n", "ci95", "seeds"} for r in aggregates)
     for shift in SHIFTS:
         for method in METHODS:
-            assert any(r["shift"] == shift and r["method"] == method and r["split"] == "target_val"
-                       and r["metric"] == "iou" for r in records), (shift, method)
+            found = [r for r in aggregates if r["shift"] == shift and r["method"] == method
+                     and r["split"] == "target_val" and r["metric"] == "iou"]
+            assert found and all(r["n"] == 2 and r["seeds"] == SEEDS for r in found), (shift, method)
     assert {r["profile"] for r in records} == {"smoke"}
     tables = (root / "reports" / "tables.md").read_text()
-    assert "not run" in tables and "17.0" in tables          # paper numbers beside ours
+    assert "not implemented" in tables and "17.0" in tables and "±" in tables     # paper numbers beside ours
+    claims = json.loads((root / "reports" / "claims.json").read_text())
+    assert [c["id"] for c in claims] == [f"C{i}" for i in range(1, 10)]
+    assert all(c["verdict"] in ("holds", "does not hold", "inconclusive", "not run") for c in claims)
 
 
 def test_mlflow_has_the_runs(pipeline):
@@ -84,3 +93,21 @@ def test_second_repro_is_a_noop(pipeline):
     root, env, _ = pipeline
     log = _run([sys.executable, "-m", "dvc", "repro"], root, env)
     assert "Running stage" not in log
+    log = _run([sys.executable, "-m", "dualcross.runner", "-j", "2"], root, env)
+    assert "up to date" in log
+
+
+def test_a_params_typo_fails_before_any_stage_and_deletes_nothing(pipeline):
+    root, env, _ = pipeline
+    before = sorted(p.name for p in (root / "data" / "world").iterdir())
+    text = (root / "params.yaml").read_text()
+    (root / "params.yaml").write_text(text + "lamda_T: 0.5\n")          # what `dvc exp run -S +lamda_T=0.5` writes
+    try:
+        out = subprocess.run([sys.executable, "-m", "dvc", "repro"], cwd=root, env=env, capture_output=True,
+                             text=True, timeout=600)
+        assert out.returncode != 0
+        assert "lamda_T: unknown key" in out.stdout + out.stderr
+        assert sorted(p.name for p in (root / "data" / "world").iterdir()) == before
+    finally:
+        (root / "params.yaml").write_text(text)
+    _run([sys.executable, "-m", "dvc", "repro", "params"], root, env)

@@ -2,8 +2,8 @@ import json
 
 import pytest
 
-from dualcross.data.splits import (EXPECTED_REAL, SHIFTS, SceneInfo, block_split, build_manifest,
-                                   check_real_counts, domains_of, members)
+from dualcross.data.splits import (EXPECTED_REAL, SHIFTS, Manifest, SceneInfo, block_split, build_manifest,
+                                   check_real_counts, domains_of, members, split_domain, validate_manifest)
 
 FIXTURE = [
     SceneInfo("scene-0001", "Night, big street, bus stop", "singapore-onenorth", "nuscenes"),
@@ -43,20 +43,21 @@ def test_block_rule_gives_the_papers_counts(domain, total):
 
 
 def _real_like():
-    """Scenes with nuScenes trainval's domain sizes (names made up)."""
-    scenes, i = [], 0
-    def add(n, desc, loc, ds="nuscenes"):
-        nonlocal i
-        for _ in range(n):
-            scenes.append(SceneInfo(f"scene-{i:04d}", desc, loc, ds))
-            i += 1
-    # 99 night (all Singapore), 165 rain, 16 of them both; Boston 467, Singapore 383
-    add(16, "Night, rain", "singapore-onenorth")
-    add(83, "Night", "singapore-queenstown")
-    add(149 - 60, "Rain", "singapore-hollandvillage")
-    add(60, "Rain", "boston-seaport")
-    add(467 - 60, "Day", "boston-seaport")
-    add(383 - 16 - 83 - 89, "Day", "singapore-onenorth")
+    """Scenes with nuScenes trainval's domain sizes (names made up): Boston 467 (60 rain), then
+    Singapore 383 whose 99 night scenes (16 also rain) sit at 73 of the block rule's Singapore-train
+    positions and 26 of its val positions, as the official lists nest Singapore-day in Singapore's
+    parts (214/70); 89 Singapore day scenes are rain; 180 Lyft scenes."""
+    scenes = [SceneInfo(f"scene-{i:04d}", "Rain" if i < 60 else "Day", "boston-seaport", "nuscenes")
+              for i in range(467)]
+    singapore = [f"scene-{i:04d}" for i in range(467, 850)]
+    sg_train, sg_val = block_split(singapore, "singapore")
+    night = set(sg_train[:73]) | set(sg_val[:26])
+    night_rain = set(sorted(night)[:16])
+    day_rain = set([n for n in singapore if n not in night][:89])
+    for name in singapore:
+        desc = ("Night, rain" if name in night_rain else "Night") if name in night else \
+            ("Rain" if name in day_rain else "Day")
+        scenes.append(SceneInfo(name, desc, "singapore-onenorth", "nuscenes"))
     for k in range(180):
         scenes.append(SceneInfo(f"host-{k:03d}", "", "Palo Alto", "lyft"))
     official = {"train": [s.name for s in scenes if s.dataset == "nuscenes"][:700],
@@ -67,21 +68,30 @@ def _real_like():
 def test_real_count_check_passes_and_fails():
     scenes, official = _real_like()
     assert check_real_counts(scenes, official) == []
-    broken = scenes[1:]                       # one night+rain scene missing
+    first = next(i for i, s in enumerate(scenes) if s.description == "Night, rain")
+    broken = scenes[:first] + scenes[first + 1:]          # one night+rain scene missing
     problems = check_real_counts(broken, official)
     assert any(p.startswith("night:") for p in problems) and any(p.startswith("rain:") for p in problems)
 
 
 def test_manifests_of_the_synthetic_world(smoke_world):
+    world_split = {}
+    for kind in ("nuscenes", "lyft"):
+        lists = json.loads((smoke_world.world / kind / "world_split.json").read_text())
+        world_split.update({n: "train" for n in lists["train"]}, **{n: "val" for n in lists["val"]})
     for name in SHIFTS:
         m = json.loads((smoke_world.splits / f"{name}.json").read_text())
         assert m["source_train"] and m["target_train"] and m["target_val"]
-        assert not set(m["target_train"]) & set(m["target_val"])
-        assert not set(m["source_train"]) & set(m["target_train"] + m["target_val"]) or name == "lyft2nuscenes"
-        assert not set(m["source_train"]) & set(m["source_val"])       # held out in the default params
+        assert validate_manifest(m) == []
+        # every part follows the world's own split: train parts hold train-region scenes only
+        for part in ("source_train", "target_train"):
+            assert {world_split[n] for n in m[part]} == {"train"}, (name, part)
+        for part in ("source_val", "target_val"):
+            assert {world_split[n] for n in m[part]} <= {"val"}, (name, part)
     b2s = json.loads((smoke_world.splits / "boston2singapore.json").read_text())
     phase = b2s["phases"]["singapore_day"]
-    assert set(phase["target_train"]) <= set(b2s["target_train"] + b2s["target_val"])
+    assert phase["target_train"] and set(phase["target_train"]) <= set(b2s["target_train"])    # cut from train
+    assert set(phase["target_val"]) <= set(b2s["target_val"])
     named = json.loads((smoke_world.splits / "splits.json").read_text())
     assert all(k.startswith("dualcross_") for k in named)            # no clash with the devkit's names
     from nuscenes.utils.splits import create_splits_scenes
@@ -90,5 +100,65 @@ def test_manifests_of_the_synthetic_world(smoke_world):
 
 def test_manifest_with_paper_source_uses_whole_domain():
     scenes, official = _real_like()
-    m = build_manifest(scenes, SHIFTS["day2night"], hold_out_source_val=False, official=official, real=True)
-    assert len(m.source_train) == 751 and (len(m.target_train), len(m.target_val)) == (74, 25)
+    m = build_manifest(scenes, SHIFTS["day2night"], hold_out_source_val=False, lists=official, real=True)
+    assert len(m.source_train) == 751 and m.source_val == [] and (len(m.target_train), len(m.target_val)) == (74, 25)
+    assert validate_manifest(m) == []
+    # a dataset source keeps its train part, as the paper does (700 nuScenes, 132 Lyft scenes)
+    m = build_manifest(scenes, SHIFTS["lyft2nuscenes"], hold_out_source_val=False, lists=official, real=True)
+    assert (len(m.source_train), len(m.source_val)) == (132, 48)
+    m = build_manifest(scenes, SHIFTS["nuscenes2lyft"], hold_out_source_val=False, lists=official, real=True)
+    assert (len(m.source_train), len(m.source_val)) == (700, 150)
+
+
+def _leaky_scenes():
+    """Singapore scenes whose day subset, split on its own by the block rule, puts target-val
+    scenes of Singapore into the phase's train part (what the phase split did before)."""
+    scenes = []
+    for i in range(16):
+        night = i in (0, 1)
+        scenes.append(SceneInfo(f"scene-{i:04d}", "Night" if night else "Day", "singapore-onenorth", "nuscenes"))
+    return scenes
+
+
+def test_a_phase_split_on_its_own_would_leak_and_the_manifest_check_refuses_it():
+    scenes = _leaky_scenes()
+    tgt_train, tgt_val = block_split(members(scenes, "singapore"), "singapore", real=False)
+    own_train, _ = block_split(members(scenes, "singapore_day"), "singapore_day", real=False)
+    assert set(own_train) & set(tgt_val)                               # the old way trains on target val
+    leaky = Manifest("boston2singapore", "boston", "singapore", ["b1"], ["b2"], tgt_train, tgt_val,
+                     {"singapore_day": {"target_train": own_train, "target_val": []}})
+    problems = validate_manifest(leaky)
+    assert problems and "phase singapore_day target_train" in problems[0] and "boston2singapore" in problems[0]
+    # the manifest builder cuts the phase from the target's parts instead
+    clean = build_manifest(scenes + [SceneInfo("b1", "Day", "boston-seaport", "nuscenes")],
+                           SHIFTS["boston2singapore"], True, None, real=False)
+    assert validate_manifest(clean) == []
+    assert set(clean.phases["singapore_day"]["target_train"]) <= set(clean.target_train)
+
+
+def test_the_manifest_check_names_scenes_in_two_parts():
+    m = Manifest("day2night", "day", "night", ["a", "b"], ["c"], ["d"], ["b", "e"])
+    problems = validate_manifest(m)
+    assert problems == ["day2night: 1 scene(s) in both source_train and target_val: b"]
+
+
+def test_a_scene_in_no_list_of_the_split_is_refused_by_name():
+    scenes = [SceneInfo("scene-0001", "Day", "boston-seaport", "nuscenes"),
+              SceneInfo("scene-0002", "Day", "boston-seaport", "nuscenes")]
+    with pytest.raises(ValueError, match="scene-0002"):
+        split_domain(scenes, "boston", {"train": ["scene-0001"], "val": []}, real=False)
+
+
+def test_the_split_stage_refuses_a_leaking_manifest(smoke_world, tmp_path, monkeypatch):
+    """A world whose split lists put one scene in both train and val: the stage stops naming it."""
+    import shutil
+
+    from stages import split
+    world = tmp_path / "world"
+    shutil.copytree(smoke_world.world, world)
+    path = world / "nuscenes" / "world_split.json"
+    lists = json.loads(path.read_text())
+    lists["val"].append(lists["train"][0])
+    path.write_text(json.dumps(lists))
+    with pytest.raises(SystemExit, match=lists["train"][0]):
+        split.main(["--params", str(smoke_world.params), "--world", str(world), "--out", str(tmp_path / "s")])

@@ -32,13 +32,13 @@ class Recorder:
         self.rows.append((step, dict(values)))
 
 
-def smoke(world, seed: int = 0, **train):
+def smoke(world, **train):
     params = load(world.params)
-    return dataclasses.replace(params, seed=seed, train=dataclasses.replace(params.train, **train))
+    return dataclasses.replace(params, train=dataclasses.replace(params.train, **train))
 
 
-def dualcross_setup(world, teacher, out, params):
-    setup, _ = prepare(params, "dualcross", SHIFT, world.splits, world.cache, out, teacher.run_dir)
+def dualcross_setup(world, teacher, out, params, seed: int = 0):
+    setup, _ = prepare(params, "dualcross", SHIFT, world.splits, world.cache, out, teacher.run_dir, seed=seed)
     return setup
 
 
@@ -48,7 +48,8 @@ def state_of(setup) -> dict[str, torch.Tensor]:
 
 def target_val_iou(world, setup, params) -> dict:
     manifest = load_manifest(world.splits, SHIFT)
-    dataset = make_dataset(world.cache, manifest["target"], manifest["target_val"], params, train=False, label=1)
+    dataset = make_dataset(world.cache, manifest["target"], manifest["target_val"], params, train=False, label=1,
+                           seed=0)
     return evaluate_split(setup.model.network, eval_loader(dataset, 2), list(params.labels.classes),
                           params.grid, (15.0, 30.0))
 
@@ -79,11 +80,12 @@ def test_killed_and_restarted_run_ends_as_the_uninterrupted_one(smoke_world, smo
     assert target_val_iou(smoke_world, whole, params) == target_val_iou(smoke_world, again, params)
 
 
-def test_same_seed_same_numbers_other_seed_other_numbers(smoke_world, smoke_teacher, tmp_path):
-    params = smoke(smoke_world, phase_steps=[1, 1])
+def test_same_seed_same_numbers_other_seed_other_numbers(smoke_world, tmp_path):
+    params = smoke(smoke_world, student_steps=2)
     runs = []
     for name, seed in (("a", 0), ("b", 0), ("c", 1)):
-        setup = dualcross_setup(smoke_world, smoke_teacher, tmp_path / name, dataclasses.replace(params, seed=seed))
+        setup, _ = prepare(params, "vanilla_da", SHIFT, smoke_world.splits, smoke_world.cache, tmp_path / name,
+                           seed=seed)
         log = Recorder()
         train(setup, log)
         runs.append((state_of(setup), log.rows))
@@ -106,9 +108,9 @@ def test_progressive_phases_switch_the_target_and_keep_the_optimizer(smoke_world
     streams = []
     real_stream = loop_module.stream
 
-    def recording_stream(dataset, batch_size, seed, start, num_workers):
+    def recording_stream(dataset, batch_size, seed, start, num_workers, device=None):
         streams.append((dataset.opts.domain, sorted({dataset.cache.samples[i]["scene"] for i in dataset.ids}), start))
-        return real_stream(dataset, batch_size, seed, start, num_workers)
+        return real_stream(dataset, batch_size, seed, start, num_workers, device)
     monkeypatch.setattr(loop_module, "stream", recording_stream)
     params = smoke(smoke_world, phase_steps=[2, 3], checkpoint_every=100)
     setup = dualcross_setup(smoke_world, smoke_teacher, tmp_path / "run", params)
@@ -124,15 +126,15 @@ def test_progressive_phases_switch_the_target_and_keep_the_optimizer(smoke_world
 
 def test_non_progressive_methods_train_on_the_full_target(smoke_world, tmp_path):
     params = smoke(smoke_world)
-    setup, info = prepare(params, "vanilla_da", SHIFT, smoke_world.splits, smoke_world.cache, tmp_path)
+    setup, info = prepare(params, "vanilla_da", SHIFT, smoke_world.splits, smoke_world.cache, tmp_path, seed=0)
     assert [(p.name, p.steps) for p in setup.phases] == [("singapore", params.train.student_steps)]
-    lss, _ = prepare(params, "lss", SHIFT, smoke_world.splits, smoke_world.cache, tmp_path)
+    lss, _ = prepare(params, "lss", SHIFT, smoke_world.splits, smoke_world.cache, tmp_path, seed=0)
     assert lss.phases[0].target is None and not lss.weights.uses_target
 
 
 def test_official_alternation_takes_two_optimizer_steps_per_step(smoke_world, tmp_path):
     params = smoke(smoke_world, alternate=True, student_steps=2)
-    setup, _ = prepare(params, "vanilla_da", SHIFT, smoke_world.splits, smoke_world.cache, tmp_path)
+    setup, _ = prepare(params, "vanilla_da", SHIFT, smoke_world.splits, smoke_world.cache, tmp_path, seed=0)
     log = Recorder()
     train(setup, log)
     assert {"L_GT", "L_D1", "L_D2", "loss"} <= set(log.rows[-1][1])
@@ -149,3 +151,58 @@ def test_step_batches_are_a_function_of_the_step():
     assert len({i for b in batches[:3] for _, i in b}) == 9               # an epoch: no repeats
     with pytest.warns(UserWarning, match="batch size"):
         assert len(StepBatches(2, 4, 0, 0).batch(0)) == 2
+
+
+def test_divergence_stops_naming_the_step_and_value_and_writes_no_bad_checkpoint(smoke_world, tmp_path):
+    from dualcross.train.loop import DivergenceError
+    params = smoke(smoke_world, lr=1.0e6, student_steps=4, checkpoint_every=1, log_every=1)
+    setup, _ = prepare(params, "lss", SHIFT, smoke_world.splits, smoke_world.cache, tmp_path, seed=0)
+    with pytest.raises(DivergenceError, match=r"diverged at step [2-4]: (loss = .* over 100 x the first step|non-finite)"):
+        train(setup, Recorder())
+    if setup.checkpoint.exists():                              # only checkpoints from before the divergence
+        state = load_checkpoint(setup.checkpoint)
+        assert all(torch.isfinite(v).all() for v in state["model"].values() if v.is_floating_point())
+
+
+def test_a_non_finite_batchnorm_statistic_is_named(smoke_world, tmp_path):
+    from dualcross.train.loop import DivergenceError, check_model_finite
+    setup, _ = prepare(smoke(smoke_world), "lss", SHIFT, smoke_world.splits, smoke_world.cache, tmp_path, seed=0)
+    name, buffer = next((n, b) for n, b in setup.model.named_buffers() if n.endswith("running_var"))
+    buffer[0] = float("inf")
+    with pytest.raises(DivergenceError, match=f"step 7: buffer {name} is not finite"):
+        check_model_finite(setup.model, 7)
+
+
+def test_a_broken_model_writes_no_metrics(smoke_world, tmp_path):
+    setup, _ = prepare(smoke(smoke_world), "lss", SHIFT, smoke_world.splits, smoke_world.cache, tmp_path, seed=0)
+    with torch.no_grad():
+        next(setup.model.network.parameters()).fill_(float("nan"))
+    params = smoke(smoke_world)
+    with pytest.raises(FloatingPointError, match="non-finite BEV logits"):
+        target_val_iou(smoke_world, setup, params)
+
+
+def test_bn_adapt_passes_target_batches_without_a_domain_loss(smoke_world, tmp_path):
+    params = smoke(smoke_world, student_steps=2)
+    setup, _ = prepare(params, "bn_adapt", SHIFT, smoke_world.splits, smoke_world.cache, tmp_path, seed=0)
+    assert setup.target_forward and setup.phases[0].target is not None and setup.model.heads is None
+    log = Recorder()
+    train(setup, log)
+    assert set(log.rows[-1][1]) >= {"L_GT", "loss"} and not {"L_D1", "L_D2"} & set(log.rows[-1][1])
+    lss, _ = prepare(params, "wide_aug", SHIFT, smoke_world.splits, smoke_world.cache, tmp_path / "w", seed=0)
+    train(lss, Recorder())
+    # same init and source batches: the weights follow the same gradients, the BN statistics differ
+    bn = {k: v for k, v in setup.model.state_dict().items()}
+    wa = {k: v for k, v in lss.model.state_dict().items()}
+    stats = [k for k in bn if k.endswith("running_mean")]
+    assert any(not torch.equal(bn[k], wa[k]) for k in stats)
+    weights = [k for k, _ in setup.model.named_parameters()]
+    assert all(torch.equal(bn[k], wa[k]) for k in weights)
+
+
+def test_target_supervised_trains_on_the_target_train_split(smoke_world, tmp_path):
+    params = smoke(smoke_world)
+    setup, info = prepare(params, "target_supervised", SHIFT, smoke_world.splits, smoke_world.cache, tmp_path, seed=0)
+    manifest = load_manifest(smoke_world.splits, SHIFT)
+    assert {setup.source.cache.samples[i]["scene"] for i in setup.source.ids} == set(manifest["target_train"])
+    assert info["trains_on"] == "target" and setup.phases[0].target is None

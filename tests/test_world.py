@@ -123,7 +123,8 @@ def test_devkit_boxes_land_on_rendered_vehicles(smoke_world, nusc):
             for box in lboxes:
                 ann = nusc.get("sample_annotation", box.token)
                 inside = points_in_box(box, pts[:, :3].T, wlh_factor=1.05).sum()   # points lie on the faces
-                assert abs(int(inside) - ann["num_lidar_pts"]) <= max(2, 0.1 * ann["num_lidar_pts"])
+                # points on an edge shared with an occluder can fall either way of the 5 % margin
+                assert abs(int(inside) - ann["num_lidar_pts"]) <= max(2, 0.15 * ann["num_lidar_pts"])
     assert checked >= 3
     assert hits / checked > 0.9
 
@@ -156,3 +157,24 @@ def test_descriptions_follow_the_scene(smoke_world, nusc):
             _, _, world_scene = _rebuild(smoke_world, scene["name"])
             cats = {m.category for m in world_scene.movers}
             assert ("bus" not in d or "vehicle.bus.rigid" in cats) and ("truck" not in d or cats & {"vehicle.truck", "vehicle.trailer"})
+
+
+def test_val_scenes_are_driven_in_the_held_out_region(smoke_world, nusc):
+    """Every key-frame ego position of a val scene lies in the map's val region, and those of a
+    train scene in its train region: the two are region_margin_m (>= the BEV half extent) away
+    from the boundary, so no val BEV window overlaps a training one."""
+    params = load(smoke_world.params)
+    regions = params.world.regions()
+    lists = json.loads((smoke_world.world / "nuscenes" / "world_split.json").read_text())
+    split_of = {n: "train" for n in lists["train"]} | {n: "val" for n in lists["val"]}
+    assert set(split_of) == {s["name"] for s in nusc.scene}
+    half = max(abs(v) for v in params.grid.xbound[:2] + params.grid.ybound[:2])
+    for scene in nusc.scene:
+        lo, hi = regions[split_of[scene["name"]]]
+        token = scene["first_sample_token"]
+        while token:
+            sample = nusc.get("sample", token)
+            pose = nusc.get("ego_pose", nusc.get("sample_data", sample["data"]["LIDAR_TOP"])["ego_pose_token"])
+            assert lo <= pose["translation"][0] <= hi, (scene["name"], pose["translation"])
+            token = sample["next"]
+    assert regions["val"][0] - regions["train"][1] >= 2 * half

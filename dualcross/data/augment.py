@@ -65,10 +65,22 @@ def draw_aug(width: int, height: int, final_dim: tuple[int, int], cfg: AugmentCo
     return CameraAug(A, s, flip, jitter)
 
 
-def warp_image(img: np.ndarray, aug: CameraAug, final_dim: tuple[int, int]) -> np.ndarray:
-    """Apply the augmentation to a uint8 (H, W, 3) image -> (fH, fW, 3); area-filtered downscale."""
+def stored_T_native(native: tuple[int, int], stored: tuple[int, int]) -> np.ndarray:
+    """(3, 3) pixel map from a native (W, H) image to the same image stored at (w, h) (the
+    cache's resized copy), pixel-centre convention: u' = (u + 0.5) w / W - 0.5."""
+    sx, sy = stored[0] / native[0], stored[1] / native[1]
+    return np.array([[sx, 0, 0.5 * sx - 0.5], [0, sy, 0.5 * sy - 0.5], [0, 0, 1.0]])
+
+
+def warp_image(img: np.ndarray, aug: CameraAug, final_dim: tuple[int, int],
+               native: tuple[int, int] | None = None) -> np.ndarray:
+    """Apply the augmentation to a uint8 (H, W, 3) image -> (fH, fW, 3); area-filtered downscale.
+    ``native`` (W, H): the size ``aug.A`` was drawn for when ``img`` is a resized copy."""
     fh, fw = final_dim
     h, w = img.shape[:2]
+    if native is not None and native != (w, h):
+        aug = CameraAug(aug.A @ np.linalg.inv(stored_T_native(native, (w, h))), aug.resize * native[0] / w,
+                        aug.flip, aug.jitter)
     if aug.resize < 0.8:
         # shrink with an area filter first (a plain warp aliases), then warp the rest
         sw, sh = max(1, int(round(w * aug.resize))), max(1, int(round(h * aug.resize)))
@@ -81,8 +93,37 @@ def warp_image(img: np.ndarray, aug: CameraAug, final_dim: tuple[int, int]) -> n
     return cv2.warpAffine(img, M[:2], (fw, fh), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
 
 
+_GRAY = np.array([0.2989, 0.587, 0.114], np.float32)      # torchvision's rgb_to_grayscale weights
+
+
+def colour_jitter_np(img: np.ndarray, aug: CameraAug) -> np.ndarray:
+    """torchvision's ColorJitter ops, in the drawn order with the drawn factors, on a float32
+    (H, W, 3) RGB image in [0, 1]: the same formulas (brightness scales, contrast blends with the
+    mean grey, saturation with the per-pixel grey, each clamped to [0, 1]; hue rotates H in HSV),
+    4x faster than the tensor ops at this size; they agree to ~2e-6 (tests/test_augment.py)."""
+    if aug.jitter is None:
+        return img
+    order, b, c, s, h = aug.jitter
+    x = img
+    for i in order:
+        if i == 0:
+            x = np.clip(x * np.float32(b), 0.0, 1.0)
+        elif i == 1:
+            mean = np.float32((x @ _GRAY).mean())
+            x = np.clip(np.float32(c) * x + np.float32(1.0 - c) * mean, 0.0, 1.0)
+        elif i == 2:
+            grey = (x @ _GRAY)[..., None]
+            x = np.clip(np.float32(s) * x + np.float32(1.0 - s) * grey, 0.0, 1.0)
+        else:
+            hsv = cv2.cvtColor(np.ascontiguousarray(x, np.float32), cv2.COLOR_RGB2HSV)   # H in [0, 360)
+            hsv[..., 0] = np.mod(hsv[..., 0] + np.float32(360.0 * h), np.float32(360.0))
+            x = cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)
+    return x
+
+
 def colour_jitter(img: torch.Tensor, aug: CameraAug) -> torch.Tensor:
-    """torchvision's ColorJitter ops in the drawn order with the drawn factors; img (3, H, W) in [0, 1]."""
+    """torchvision's ColorJitter ops in the drawn order with the drawn factors; img (3, H, W) in
+    [0, 1]. The reference for colour_jitter_np (and the data path before it)."""
     if aug.jitter is None:
         return img
     order, b, c, s, h = aug.jitter
@@ -101,7 +142,7 @@ def depth_distribution(uvd: np.ndarray, A: np.ndarray, final_dim, stride: int, d
     Methods (paper appendix table): ``count`` = points per bin / points in the cell (the paper's);
     ``majority`` = one-hot at the most populated bin (random among ties); ``random`` = one-hot at
     a random point's bin; ``softmax`` = softmax of the counts; ``uniform`` = uniform over the
-    occupied bins (what the official code computes by accident, reference-code.md 3).
+    occupied bins (what the official code computes by accident, docs/official-code.md §3).
     """
     from dualcross.geometry import depth_bin
     fh, fw = final_dim[0] // stride, final_dim[1] // stride

@@ -1,8 +1,12 @@
 """One torch Dataset for nuScenes-format and Lyft-format data (synthetic or real).
 
-It reads the ``depth_gt`` cache (camera records, labels, projected LiDAR) and the images, draws
-each camera's augmentation from a generator seeded by (seed, epoch, index), and returns the
-numpy pieces of a :class:`~dualcross.data.batch.Batch`; :func:`collate` stacks them.
+It reads the ``depth_gt`` cache only (camera records, labels, projected LiDAR, decoded images),
+draws each camera's augmentation from a generator seeded by (seed, domain, epoch, index), and
+returns the numpy pieces of a :class:`~dualcross.data.batch.Batch`; :func:`collate` stacks them.
+
+``DatasetOptions.legacy_images`` is the data path before the image cache (JPEGs decoded from the
+dataset's files each time, torchvision's colour-jitter ops); only ``benchmarks.bench_step`` uses
+it, to time the two side by side.
 """
 from __future__ import annotations
 
@@ -14,7 +18,10 @@ import torch
 from torch.utils.data import Dataset
 
 from dualcross.config import DataConfig, GridConfig
-from dualcross.data.augment import colour_jitter, depth_distribution, draw_aug, fit_scale, warp_image
+from pathlib import Path
+
+from dualcross.data.augment import (colour_jitter, colour_jitter_np, depth_distribution, draw_aug, fit_scale,
+                                    warp_image)
 from dualcross.data.batch import Batch
 from dualcross.data.cache import Cache
 from dualcross.data.devkit import DataError
@@ -31,6 +38,7 @@ class DatasetOptions:
     seed: int
     with_paint: bool = False              # LiDAR (x, y, z) painted into pixels (input-fusion teacher)
     reference_focal: dict | None = None   # channel -> fitted focal (px) of the source, for FoV matching
+    legacy_images: Path | None = None     # benchmark only: decode JPEGs from this data root (module doc)
 
 
 class DriveDataset(Dataset):
@@ -48,15 +56,21 @@ class DriveDataset(Dataset):
     def _rng(self, index: int) -> np.random.Generator:
         return np.random.default_rng([self.opts.seed, self.opts.domain, self.epoch, index])
 
-    def _image(self, filename: str) -> np.ndarray:
-        path = self.cache.root / filename
+    def _legacy_image(self, filename: str) -> np.ndarray:
+        path = Path(self.opts.legacy_images) / filename
         img = cv2.imread(str(path))
         if img is None:
-            alt = self.cache.root / ("train_" + filename)
-            img = cv2.imread(str(alt))
-            if img is None:
-                raise DataError(f"image {path} is missing or unreadable")
+            raise DataError(f"image {path} is missing or unreadable")
         return img[..., ::-1]
+
+    def _camera_image(self, i: int, c: int, cam: dict, aug) -> np.ndarray:
+        """The augmented float32 (fH, fW, 3) RGB image in [0, 1] of sample i, camera c."""
+        if self.opts.legacy_images is not None:
+            img = warp_image(self._legacy_image(cam["filename"]), aug, self.cfg.final_dim)
+            t = torch.from_numpy(np.ascontiguousarray(img)).permute(2, 0, 1).float() / 255.0   # (3, H, W)
+            return colour_jitter(t, aug).numpy().transpose(1, 2, 0)
+        img = warp_image(self.cache.image(i, c), aug, self.cfg.final_dim, native=(cam["width"], cam["height"]))
+        return colour_jitter_np(img.astype(np.float32) * np.float32(1.0 / 255.0), aug)
 
     def fov_scale(self, cam: dict) -> float:
         if self.opts.reference_focal is None:
@@ -77,9 +91,7 @@ class DriveDataset(Dataset):
             cam = cams[c]
             aug = draw_aug(cam["width"], cam["height"], self.cfg.final_dim, self.cfg.augment, self.opts.train,
                            rng, self.fov_scale(cam))
-            img = warp_image(self._image(cam["filename"]), aug, self.cfg.final_dim)
-            t = torch.from_numpy(np.ascontiguousarray(img)).permute(2, 0, 1).float() / 255.0   # (3, H, W)
-            t = colour_jitter(t, aug).numpy().transpose(1, 2, 0)
+            t = self._camera_image(i, c, cam, aug)                                    # (H, W, 3)
             out["images"].append(((t - IMAGENET_MEAN) / IMAGENET_STD).transpose(2, 0, 1))
             uvd = self.cache.camera_points(i, c)
             dist, valid = depth_distribution(uvd, aug.A, self.cfg.final_dim, self.grid.stride, self.grid.dbound,

@@ -15,7 +15,7 @@ from dualcross.data.splits import SceneInfo
 from dualcross.geometry import invert, transform_matrix
 
 CAMERAS = ("CAM_FRONT_LEFT", "CAM_FRONT", "CAM_FRONT_RIGHT", "CAM_BACK_LEFT", "CAM_BACK", "CAM_BACK_RIGHT")
-# Vehicle categories (reference-code.md 1.5): every nuScenes vehicle.*; LSS's Lyft vehicle set.
+# Vehicle categories (docs/official-code.md §1): every nuScenes vehicle.*; LSS's Lyft vehicle set.
 LYFT_VEHICLES = {"car", "bus", "truck", "other_vehicle", "bicycle"}
 
 
@@ -39,6 +39,7 @@ class DriveData:
     def __init__(self, kind: str, root: str | Path, version: str = "", json_path: str = "", verbose: bool = False):
         self.kind = kind
         self.root = Path(root)
+        self.version = version
         if not self.root.is_dir():
             raise DataError(f"{kind} data root {self.root} does not exist")
         if kind == "nuscenes":
@@ -47,17 +48,34 @@ class DriveData:
             if not table_dir.is_dir():
                 raise DataError(f"nuScenes tables folder {table_dir} does not exist (version {version!r})")
             self._check_tables(table_dir)
-            self.db = NuScenes(version=version, dataroot=str(self.root), verbose=verbose)
+            self.db = self._load(lambda: NuScenes(version=version, dataroot=str(self.root), verbose=verbose),
+                                 table_dir)
         elif kind == "lyft":
             from lyft_dataset_sdk.lyftdataset import LyftDataset
             table_dir = self.root / json_path
             if not table_dir.is_dir():
                 raise DataError(f"Lyft json folder {table_dir} does not exist")
             self._check_tables(table_dir)
-            self.db = LyftDataset(data_path=str(self.root), json_path=str(table_dir), verbose=verbose)
+            self.db = self._load(lambda: LyftDataset(data_path=str(self.root), json_path=str(table_dir),
+                                                     verbose=verbose), table_dir)
         else:
             raise ValueError(f"unknown dataset kind {kind!r}; expected 'nuscenes' or 'lyft'")
         self._maps: dict = {}
+
+    @staticmethod
+    def _load(build, folder: Path):
+        """Build the devkit's dataset object; a malformed table (the devkits' json.load names no
+        file) is reported by name."""
+        import json
+        try:
+            return build()
+        except ValueError as err:            # json.JSONDecodeError is a ValueError
+            for path in sorted(folder.glob("*.json")):
+                try:
+                    json.loads(path.read_text())
+                except ValueError as bad:
+                    raise DataError(f"table {path} is not valid JSON (truncated or damaged?): {bad}") from err
+            raise
 
     @staticmethod
     def _check_tables(folder: Path):
@@ -133,6 +151,16 @@ class DriveData:
         ego_T_lidar = transform_matrix(cs["translation"], cs["rotation"])
         return points @ ego_T_lidar[:3, :3].T + ego_T_lidar[:3, 3]
 
+    def lidar_files(self, sample_token: str, nsweeps: int) -> list[Path]:
+        """The files of the key-frame LIDAR_TOP sweep and up to ``nsweeps - 1`` sweeps before it
+        (what lidar_ego aggregates), key frame first."""
+        sd = self.db.get("sample_data", self.db.get("sample", sample_token)["data"]["LIDAR_TOP"])
+        out = []
+        while sd is not None and len(out) < nsweeps:
+            out.append(self.path(sd["filename"]))
+            sd = self.db.get("sample_data", sd["prev"]) if sd["prev"] else None
+        return out
+
     def _lidar_cls(self):
         if self.kind == "nuscenes":
             from nuscenes.utils.data_classes import LidarPointCloud
@@ -200,8 +228,16 @@ class DriveData:
         return self.db.get("log", scene["log_token"])["location"]
 
 
-def official_nuscenes_split() -> dict[str, list[str]]:
-    """The devkit's official v1.0-trainval train/val scene names (700/150)."""
+OFFICIAL_SPLITS = {"v1.0-trainval": ("train", "val"), "v1.0-mini": ("mini_train", "mini_val")}
+
+
+def official_nuscenes_split(version: str = "v1.0-trainval") -> dict[str, list[str]]:
+    """The devkit's official train/val scene names of a nuScenes version: 700/150 for
+    v1.0-trainval, the 8/2 mini_train/mini_val for v1.0-mini."""
     from nuscenes.utils.splits import create_splits_scenes
+    if version not in OFFICIAL_SPLITS:
+        raise DataError(f"source.nuscenes_version: {version!r} has no official train/val split in the devkit; "
+                        f"expected one of {sorted(OFFICIAL_SPLITS)}")
+    train, val = OFFICIAL_SPLITS[version]
     splits = create_splits_scenes(verbose=False)
-    return {"train": list(splits["train"]), "val": list(splits["val"])}
+    return {"train": list(splits[train]), "val": list(splits[val])}

@@ -1,6 +1,6 @@
 """BEV labels: vehicle boxes, road and lane from the map, drawn on the params grid.
 
-Classes (reference-code.md 1.5):
+Classes (docs/official-code.md §1):
 
 * vehicle: every ``vehicle.*`` annotation (Lyft: LSS's vehicle set), box footprints filled;
 * road: the union of the ``labels.road_layers`` polygons. The default is ``road_segment + lane``
@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from dualcross.config import GridConfig, LabelConfig
-from dualcross.data.devkit import DriveData
+from dualcross.data.devkit import DataError, DriveData
 import shapely
 from shapely import affinity
 from shapely.geometry import Polygon
@@ -102,8 +102,13 @@ def bev_labels(data: DriveData, sample_token: str, grid_cfg: GridConfig, cfg: La
     out = np.zeros((len(cfg.classes), nx, ny), np.uint8)
     valid = np.zeros(len(cfg.classes), bool)
     geoms = None
-    if data.has_map() and any(c != "vehicle" for c in cfg.classes):
-        geoms = map_layers_ego(data, sample_token, grid, list(cfg.road_layers) + list(cfg.lane_layers))
+    if data.kind == "nuscenes" and any(c != "vehicle" for c in cfg.classes):
+        if data.has_map():
+            geoms = map_layers_ego(data, sample_token, grid, list(cfg.road_layers) + list(cfg.lane_layers))
+        elif cfg.require_map:
+            raise DataError(f"nuScenes map expansion {data.root / 'maps' / 'expansion'} is missing: the road and "
+                            f"lane labels are drawn from it (install the nuScenes map expansion there), or set "
+                            f"labels.require_map: false to label vehicles only")
     for k, name in enumerate(cfg.classes):
         mask = np.zeros((nx, ny), np.uint8)
         if name == "vehicle":

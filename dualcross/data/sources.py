@@ -1,8 +1,9 @@
 """Which datasets a run reads: the synthetic world's two datasets, or real nuScenes / Lyft.
 
 The ``world`` stage writes ``manifest.json`` in its output folder; every later stage opens the
-datasets through it. For real data the manifest is a small pointer (roots, version, table
-sizes), so DVC depends on it instead of a million raw files.
+datasets through it. For real data the manifest is a small pointer (the roots as params give
+them, version, table sizes), so DVC depends on it instead of a million raw files; a relative
+real-data root is relative to the repository root (the stages' working directory).
 """
 from __future__ import annotations
 
@@ -29,13 +30,13 @@ def real_manifest(cfg: SourceConfig) -> dict:
         tables = Path(cfg.nuscenes_root) / cfg.nuscenes_version
         if not tables.is_dir():
             raise DataError(f"source.nuscenes_root/nuscenes_version: {tables} does not exist")
-        out["nuscenes"] = {"root": str(Path(cfg.nuscenes_root).resolve()), "version": cfg.nuscenes_version,
+        out["nuscenes"] = {"root": cfg.nuscenes_root, "version": cfg.nuscenes_version,
                            "tables": {p.name: p.stat().st_size for p in sorted(tables.glob("*.json"))}}
     if cfg.lyft_root:
         tables = Path(cfg.lyft_root) / cfg.lyft_json
         if not tables.is_dir():
             raise DataError(f"source.lyft_root/lyft_json: {tables} does not exist")
-        out["lyft"] = {"root": str(Path(cfg.lyft_root).resolve()), "json": cfg.lyft_json,
+        out["lyft"] = {"root": cfg.lyft_root, "json": cfg.lyft_json,
                        "tables": {p.name: p.stat().st_size for p in sorted(tables.glob("*.json"))}}
     if "nuscenes" not in out and "lyft" not in out:
         raise DataError("source.dataset is real but neither source.nuscenes_root nor source.lyft_root is set")
@@ -60,7 +61,8 @@ def open_datasets(world_dir: Path) -> dict[str, DriveData]:
             continue
         entry = manifest[kind]
         root = Path(entry["root"])
-        root = root if root.is_absolute() else world_dir / root
+        if not root.is_absolute() and manifest["kind"] == "synthetic":
+            root = world_dir / root
         if not root.exists() and manifest["kind"] == "synthetic":
             continue                     # a world without scenes of this dataset
         out[kind] = DriveData(kind, root, version=entry.get("version", ""), json_path=entry.get("json", ""))

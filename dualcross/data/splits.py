@@ -1,4 +1,4 @@
-"""Domain splits by rules, not lists (paper appendix A; reference-code.md section 2).
+"""Domain splits by rules, not lists (paper appendix A; docs/official-code.md §2).
 
 Domains of a scene:
 
@@ -14,12 +14,22 @@ incomplete last block (``tail``) was split ad hoc in the official lists: its las
 scenes go to val (night, rain, boston: 1; singapore: 2; singapore_day: 0; lyft: all 4). With
 these, real nuScenes gives the paper's counts, which :func:`check_real_counts` enforces.
 
-On real nuScenes the ``nuscenes`` domain uses the devkit's official train/val split (700/150); on
-the synthetic world it uses the block rule.
+On real nuScenes the ``nuscenes`` domain uses the devkit's official train/val split (700/150, or
+mini_train/mini_val on v1.0-mini).
+
+**The synthetic world departs from the block rule.** It writes its own train/val scene lists
+(``world_split.json``, like the devkit's official split), and every domain's train/val division
+is its members in those lists. The world drives its val scenes in a held-out region of each map
+(dualcross.world), so the block rule, which ignores where a scene was driven, would put val
+scenes on streets that training scenes cover.
+
+**Phases** (progressive adaptation) are cut from the target's parts: a phase's train scenes are
+its members in the target's train part, its val scenes its members in the target's val part, so
+no phase ever trains on a target-val scene. :func:`validate_manifest` checks every manifest.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 
 BLOCK, BLOCK_TRAIN = 8, 6
 TAIL_VAL = {"night": 1, "rain": 1, "boston": 1, "singapore": 2, "singapore_day": 0, "lyft": 4,
@@ -110,31 +120,77 @@ class Manifest:
     phases: dict[str, dict[str, list[str]]] = field(default_factory=dict)
 
 
-def split_domain(scenes: list[SceneInfo], domain: str, official: dict[str, list[str]] | None,
+def split_domain(scenes: list[SceneInfo], domain: str, lists: dict[str, list[str]] | None,
                  real: bool) -> tuple[list, list]:
+    """(train, val) scene names of a domain. ``lists`` is {"train": [...], "val": [...]}: the
+    world's split on synthetic data (used for every domain), the devkit's official split on real
+    nuScenes (used for the ``nuscenes`` domain only); else the block rule. A member in neither
+    list is an error naming it (a list that does not cover its dataset is not a split)."""
     names = members(scenes, domain)
-    if domain == "nuscenes" and official is not None:
-        present = set(names)
-        return sorted(n for n in official["train"] if n in present), sorted(n for n in official["val"] if n in present)
-    return block_split(names, domain, real)
+    if lists is None or (real and domain != "nuscenes"):
+        return block_split(names, domain, real)
+    train, val = set(lists["train"]), set(lists["val"])
+    unlisted = [n for n in names if n not in train and n not in val]
+    if unlisted:
+        where = "the world's split (world_split.json)" if not real else "the devkit's official split"
+        raise ValueError(f"domain {domain}: {len(unlisted)} scene(s) are in neither the train nor the val "
+                         f"list of {where}: {', '.join(unlisted[:10])}{' ...' if len(unlisted) > 10 else ''}")
+    return sorted(n for n in names if n in train), sorted(n for n in names if n in val)
+
+
+DATASET_DOMAINS = ("nuscenes", "lyft")
+
+
+def dataset_of_domain(domain: str) -> str:
+    """The dataset a domain's scenes come from (condition domains are nuScenes domains)."""
+    return "lyft" if domain == "lyft" else "nuscenes"
 
 
 def build_manifest(scenes: list[SceneInfo], shift: Shift, hold_out_source_val: bool,
-                   official: dict[str, list[str]] | None = None, real: bool = False) -> Manifest:
-    """The splits of one shift. ``official`` is the devkit's {train, val} scene lists (real data);
-    ``real`` selects the official lists' tail rule (module docstring)."""
-    src_train, src_val = split_domain(scenes, shift.source, official, real)
-    if not hold_out_source_val:
-        src_train = sorted(src_train + src_val) if shift.source != "nuscenes" or official is None else src_train
-    tgt_train, tgt_val = split_domain(scenes, shift.target, official, real)
+                   lists: dict[str, list[str]] | None = None, real: bool = False) -> Manifest:
+    """The splits of one shift (``lists``, ``real``: see split_domain).
+
+    Source: with ``hold_out_source_val`` the source domain's train part (its val part is the
+    source-val set). Without it (the paper), a condition domain (day, dry, boston, ...) trains on
+    all its scenes and has no source-val set; a dataset domain (nuscenes, lyft) trains on its
+    train part as the paper does (700 official nuScenes train scenes, 132 Lyft scenes)."""
+    src_train, src_val = split_domain(scenes, shift.source, lists, real)
+    if not hold_out_source_val and shift.source not in DATASET_DOMAINS:
+        src_train, src_val = sorted(src_train + src_val), []
+    tgt_train, tgt_val = split_domain(scenes, shift.target, lists, real)
     phases = {}
     for phase in shift.phases:
-        p_train, p_val = split_domain(scenes, phase, official, real)
-        phases[phase] = {"target_train": p_train, "target_val": p_val}
+        inside = set(members(scenes, phase))
+        phases[phase] = {"target_train": [n for n in tgt_train if n in inside],
+                         "target_val": [n for n in tgt_val if n in inside]}
     return Manifest(shift.name, shift.source, shift.target, src_train, src_val, tgt_train, tgt_val, phases)
 
 
-# The paper's counts on real nuScenes v1.0-trainval and Lyft (appendix A; reference-code.md 2).
+PARTS = ("source_train", "source_val", "target_train", "target_val")
+
+
+def validate_manifest(manifest: Manifest | dict) -> list[str]:
+    """Problems (empty when clean) of a shift's manifest: a scene in two of source_train /
+    source_val / target_train / target_val, or a phase scene outside the target part it must be
+    cut from (phase train in target_train, phase val in target_val)."""
+    m = manifest if isinstance(manifest, dict) else asdict(manifest)
+    problems = []
+    parts = {p: set(m[p]) for p in PARTS}
+    for i, a in enumerate(PARTS):
+        for b in PARTS[i + 1:]:
+            both = sorted(parts[a] & parts[b])
+            if both:
+                problems.append(f"{m['shift']}: {len(both)} scene(s) in both {a} and {b}: {', '.join(both[:10])}")
+    for phase, split in m.get("phases", {}).items():
+        for part, inside in (("target_train", "target_train"), ("target_val", "target_val")):
+            outside = sorted(set(split[part]) - parts[inside])
+            if outside:
+                problems.append(f"{m['shift']}: phase {phase} {part} has {len(outside)} scene(s) outside the "
+                                f"shift's {inside}: {', '.join(outside[:10])}")
+    return problems
+
+
+# The paper's counts on real nuScenes v1.0-trainval and Lyft (appendix A; docs/official-code.md §2).
 EXPECTED_REAL = {
     "boston": (350, 117), "singapore": (287, 96), "night": (74, 25), "rain": (124, 41),
     "singapore_day": (214, 70), "nuscenes": (700, 150), "lyft": (132, 48),
@@ -143,13 +199,20 @@ EXPECTED_REAL_TOTAL = {"day": 751, "dry": 685, "boston": 467, "singapore": 383, 
 
 
 def check_real_counts(scenes: list[SceneInfo], official: dict[str, list[str]] | None) -> list[str]:
-    """Problems (empty when fine) comparing the rule-built splits of real data with the paper."""
+    """Problems (empty when fine) comparing the rule-built splits of real data (nuScenes
+    v1.0-trainval, Lyft train) with the paper's counts. Singapore-day is cut from Singapore's
+    parts, as the progressive phase is (build_manifest)."""
     problems = []
     datasets = {s.dataset for s in scenes}
     for domain, (n_train, n_val) in EXPECTED_REAL.items():
         if ("lyft" if domain == "lyft" else "nuscenes") not in datasets:
             continue
-        train, val = split_domain(scenes, domain, official, real=True)
+        if domain == "singapore_day":
+            sg_train, sg_val = split_domain(scenes, "singapore", official, real=True)
+            inside = set(members(scenes, "singapore_day"))
+            train, val = [n for n in sg_train if n in inside], [n for n in sg_val if n in inside]
+        else:
+            train, val = split_domain(scenes, domain, official, real=True)
         if (len(train), len(val)) != (n_train, n_val):
             problems.append(f"{domain}: rules give {len(train)}/{len(val)} train/val scenes, "
                             f"the paper has {n_train}/{n_val}")

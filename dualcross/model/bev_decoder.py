@@ -1,6 +1,6 @@
 """BEV decoder: ResNet-18 layers 1-3 on the pooled BEV features, upsampled back to the grid.
 
-LSS's ``BevEncode`` plus DualCross's extra output (reference-code.md 4.5): conv1 7x7 stride 2 with
+LSS's ``BevEncode`` plus DualCross's extra output (docs/official-code.md §4): conv1 7x7 stride 2 with
 bn1 and ReLU (no max-pool), layer1 (X/2), layer2 (X/4), layer3 (X/8); ``up1`` upsamples layer3 to
 layer1's size, concatenates and fuses to 256 channels: that X/2 feature is both the teacher
 distillation target (L_T) and the BEV-side discriminator (D1) input. ``up2`` upsamples it to the

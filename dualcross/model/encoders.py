@@ -1,6 +1,6 @@
 """Camera encoder: a torchvision trunk, a stride-8 fusion neck and a 1x1 depth/context head.
 
-As DualCross's ``CamEncode`` with ``up_scale=4`` (reference-code.md 4.2): the trunk's stride-8, 16
+As DualCross's ``CamEncode`` with ``up_scale=4`` (docs/official-code.md §4): the trunk's stride-8, 16
 and 32 features (EfficientNet-B0 reduction_3/4/5: 40/112/320 channels) are upsampled to stride 8,
 concatenated and fused by two [3x3 conv, BN, ReLU] to ``neck_channels``; a 1x1 conv gives D depth
 logits and C context channels per stride-8 cell. The LiDAR teacher (``CamEncode_DepthBin_GT``)

@@ -1,6 +1,6 @@
 # Numbers published in "DualCross: Cross-Modality Cross-Domain Adaptation for Monocular BEV
 # Perception" (Man, Gui, Wang, IROS 2023), transcribed once from the LaTeX source
-# (../shared/paper/DualCross.tex). Loaded by dualcross/report/paper.py; checked against the LaTeX by
+# (the paper's LaTeX). Loaded by dualcross/report/paper.py; checked against the LaTeX by
 # tests/test_paper_tables.py.
 #
 # Layout

@@ -75,14 +75,3 @@ def fingerprint(*parts: Any) -> str:
     """A short hash of JSON-able parts (params dicts, data signatures, a teacher's fingerprint)."""
     text = json.dumps(parts, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
-
-
-def files_signature(paths: list[Path]) -> list[tuple[str, int, int]]:
-    """(name, size, mtime_ns) of files: a cheap stand-in for their content in a fingerprint
-    (a regenerated file only ever causes a fresh start, never a wrong resume)."""
-    out = []
-    for p in paths:
-        p = Path(p)
-        stat = p.stat()
-        out.append((p.name, stat.st_size, stat.st_mtime_ns))
-    return out

@@ -48,10 +48,11 @@ def load_manifest(splits_dir: Path, shift: str) -> dict:
 
 
 def make_dataset(cache_root: Path, domain: str, scenes: list[str], params: Params, *, train: bool,
-                 label: int, wide_aug: bool = False, with_paint: bool = False,
-                 focal: dict | None = None) -> DriveDataset:
+                 label: int, seed: int, wide_aug: bool = False, with_paint: bool = False,
+                 focal: dict | None = None, legacy_images: Path | None = None) -> DriveDataset:
     """The dataset of ``scenes`` of ``domain``; ``label`` is the domain label (0 source, 1 target),
-    ``focal`` the source's fitted focal lengths for FoV matching (None: no matching)."""
+    ``seed`` the training seed (augmentation draws), ``focal`` the source's fitted focal lengths
+    for FoV matching (None: no matching), ``legacy_images`` see DatasetOptions."""
     cache = open_cache(str(Path(cache_root) / dataset_of(domain)))
     ids = cache.scene_samples(set(scenes))
     if not ids:
@@ -60,8 +61,8 @@ def make_dataset(cache_root: Path, domain: str, scenes: list[str], params: Param
     if wide_aug:
         data = dataclasses.replace(data, augment=dataclasses.replace(
             data.augment, resize_lim=tuple(params.wide_aug.resize_lim)))
-    options = DatasetOptions(train=train, domain=label, seed=params.seed, with_paint=with_paint,
-                             reference_focal=focal)
+    options = DatasetOptions(train=train, domain=label, seed=seed, with_paint=with_paint,
+                             reference_focal=focal, legacy_images=legacy_images)
     return DriveDataset(cache, ids, data, params.grid, options)
 
 
@@ -116,15 +117,20 @@ class StepBatches(Sampler):
             step += 1
 
 
-def stream(dataset: DriveDataset, batch_size: int, seed: int, start: int, num_workers: int) -> Iterator[Batch]:
-    """Endless training batches from step ``start`` on (see the module docstring)."""
+def stream(dataset: DriveDataset, batch_size: int, seed: int, start: int, num_workers: int,
+           device: torch.device | None = None) -> Iterator[Batch]:
+    """Endless training batches from step ``start`` on (see the module docstring), on ``device``
+    (pinned memory and non-blocking copies for CUDA)."""
     sampler = StepBatches(len(dataset), batch_size, seed, dataset.opts.domain, start)
     # A private generator: the loader's base seed must not draw from (and shift) torch's global RNG.
     generator = torch.Generator().manual_seed(seed)
+    cuda = device is not None and device.type == "cuda"
     loader = DataLoader(EpochIndexed(dataset), batch_sampler=sampler, collate_fn=collate,
-                        num_workers=num_workers, generator=generator,
+                        num_workers=num_workers, generator=generator, pin_memory=cuda,
                         prefetch_factor=2 if num_workers else None)
-    return iter(loader)
+    if not cuda:
+        return iter(loader)
+    return (batch.to(device, non_blocking=True) for batch in loader)
 
 
 def eval_loader(dataset: DriveDataset, batch_size: int, num_workers: int = 0) -> DataLoader:

@@ -17,9 +17,16 @@ Every loss part (unweighted), the total, the gradient norm, the learning rate an
 coefficient are logged every ``train.log_every`` steps as window means; a tqdm bar shows the step, losses and speed.
 Checkpoints every ``train.checkpoint_every`` steps and at the end; a run restarted with the same
 fingerprint resumes from its checkpoint and ends with the same numbers (dualcross.train.data).
+
+**Divergence** stops the run with :class:`DivergenceError` naming the step, the part and the
+value: a non-finite loss part or gradient norm (checked every step), a loss above
+``train.max_loss_ratio`` times the run's first-step loss, or a non-finite parameter or BatchNorm
+statistic (checked at every log and before every checkpoint, so no checkpoint holds one).
+Forward passes run under the runtime's autocast (bf16 or none, dualcross.runtime).
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from dataclasses import dataclass, field
@@ -35,8 +42,8 @@ from dualcross.data.dataset import DriveDataset
 from dualcross.model.network import LiftSplatNet
 from dualcross.train.checkpoint import load_checkpoint, restore, save_checkpoint
 from dualcross.train.data import stream
-from dualcross.train.objective import (LossWeights, TrainedModel, add_parts, freeze_teacher,
-                                       objective, source_parts, target_parts, weighted_sum)
+from dualcross.train.objective import (LossWeights, TrainedModel, adapt_statistics, add_parts,
+                                       freeze_teacher, objective, source_parts, target_parts, weighted_sum)
 from dualcross.train.schedules import grl_coefficient, learning_rate
 
 
@@ -71,6 +78,9 @@ class RunSetup:
     params: dict                    # stored in the checkpoint (dataclasses.asdict of Params)
     fingerprint: str
     desc: str = "train"
+    autocast: object = contextlib.nullcontext    # () -> the forward passes' autocast context
+    target_forward: bool = False    # a target batch every step without a D term (bn_adapt)
+    device: torch.device = torch.device("cpu")
 
 
 @dataclass
@@ -112,11 +122,11 @@ def phase_at(phases: list[Phase], step: int) -> tuple[int, int]:
 
 
 def _target_stream(setup: RunSetup, phase: Phase, offset: int) -> Iterator[Batch] | None:
-    if not setup.weights.uses_target:
+    if not (setup.weights.uses_target or setup.target_forward):
         return None
     if phase.target is None:
-        raise ValueError(f"phase {phase.name!r}: the method's domain terms need a target dataset")
-    return stream(phase.target, setup.batch_size, setup.seed, offset, setup.train.num_workers)
+        raise ValueError(f"phase {phase.name!r}: the method needs a target dataset")
+    return stream(phase.target, setup.batch_size, setup.seed, offset, setup.train.num_workers, setup.device)
 
 
 def _optimizer_step(setup: RunSetup, optimizer: torch.optim.Optimizer, loss: torch.Tensor) -> float:
@@ -127,41 +137,84 @@ def _optimizer_step(setup: RunSetup, optimizer: torch.optim.Optimizer, loss: tor
     return float(norm)
 
 
+class DivergenceError(FloatingPointError):
+    """Training diverged; the message names the step, the part and the value."""
+
+
 def train_step(setup: RunSetup, optimizer: torch.optim.Optimizer, source: Batch,
-               target: Batch | None) -> dict[str, float]:
-    """One step (module docstring); returns the unweighted parts, the total and the grad norm."""
+               target: Batch | None, step: int = 0) -> dict[str, float]:
+    """One step (module docstring); returns the unweighted parts, the total and the grad norm.
+    ``step`` (1-based, the step being taken) only names it in a DivergenceError."""
     if not setup.train.alternate or target is None:
-        loss, parts = objective(setup.model, setup.teacher, source, target, setup.weights,
-                                setup.train.pos_weight)
-        _check_finite(loss, parts)
+        with setup.autocast():
+            loss, parts = objective(setup.model, setup.teacher, source, target, setup.weights,
+                                    setup.train.pos_weight)
+        _check_finite(parts, step)
         norm = _optimizer_step(setup, optimizer, loss)
     else:
-        src = source_parts(setup.model, setup.teacher, source, setup.weights, setup.train.pos_weight)
-        src_loss = weighted_sum(src, setup.weights)
-        _check_finite(src_loss, src)
+        with setup.autocast():
+            src = source_parts(setup.model, setup.teacher, source, setup.weights, setup.train.pos_weight)
+            src_loss = weighted_sum(src, setup.weights)
+        _check_finite({**src, "loss": src_loss}, step)
         norm = _optimizer_step(setup, optimizer, src_loss)
-        tgt = target_parts(setup.model, target, setup.weights)
-        tgt_loss = weighted_sum(tgt, setup.weights)
-        _optimizer_step(setup, optimizer, tgt_loss)
-        parts = {**add_parts(src, tgt), "loss": src_loss.detach() + tgt_loss.detach()}
+        if not setup.weights.uses_target:                      # bn_adapt: statistics only
+            with setup.autocast():
+                adapt_statistics(setup.model, target)
+            parts = {**src, "loss": src_loss.detach()}
+        else:
+            with setup.autocast():
+                tgt = target_parts(setup.model, target, setup.weights)
+                tgt_loss = weighted_sum(tgt, setup.weights)
+            _check_finite({**tgt, "loss": tgt_loss}, step)
+            _optimizer_step(setup, optimizer, tgt_loss)
+            parts = {**add_parts(src, tgt), "loss": src_loss.detach() + tgt_loss.detach()}
     values = {key: float(value.detach()) for key, value in parts.items()}
     values["grad_norm"] = norm
+    if not math.isfinite(norm):
+        raise DivergenceError(f"diverged at step {step}: the gradient norm is {norm} "
+                              f"(losses {_describe(values)})")
     return values
 
 
-def _check_finite(loss: torch.Tensor, parts: dict[str, torch.Tensor]) -> None:
-    if not torch.isfinite(loss):
-        raise FloatingPointError("non-finite loss: " + ", ".join(f"{k}={float(v):.4g}" for k, v in parts.items()))
+def _describe(values: dict[str, float]) -> str:
+    return ", ".join(f"{k}={v:.4g}" for k, v in values.items())
 
 
-def _resume(setup: RunSetup, optimizer: torch.optim.Optimizer) -> tuple[int, _Window]:
-    """(step to continue from, open log window) from a checkpoint of the same fingerprint."""
+def _check_finite(parts: dict[str, torch.Tensor], step: int) -> None:
+    bad = {k: float(v.detach()) for k, v in parts.items() if not torch.isfinite(v.detach()).all()}
+    if bad:
+        raise DivergenceError(f"diverged at step {step}: non-finite {', '.join(bad)} "
+                              f"({_describe({k: float(v.detach()) for k, v in parts.items()})})")
+
+
+def check_loss_scale(values: dict[str, float], reference: float, ratio: float, step: int) -> None:
+    """DivergenceError when the step's loss exceeds ``ratio`` times the first step's."""
+    if values["loss"] > ratio * max(abs(reference), 1e-6):
+        raise DivergenceError(f"diverged at step {step}: loss = {values['loss']:.4g}, over {ratio:g} x the "
+                              f"first step's {reference:.4g} (train.max_loss_ratio); parts: {_describe(values)}")
+
+
+def check_model_finite(model: torch.nn.Module, step: int) -> None:
+    """DivergenceError naming the first parameter or buffer (BatchNorm statistics) that is not finite."""
+    for kind, items in (("parameter", model.named_parameters()), ("buffer", model.named_buffers())):
+        for name, tensor in items:
+            if tensor.is_floating_point() and not torch.isfinite(tensor).all():
+                worst = tensor.detach().float().abs().nan_to_num(nan=float("inf")).max()
+                raise DivergenceError(f"diverged at step {step}: {kind} {name} is not finite (max |value| "
+                                      f"{float(worst):.4g}); no checkpoint is written")
+
+
+def _resume(setup: RunSetup, optimizer: torch.optim.Optimizer) -> tuple[int, _Window, float | None]:
+    """(step to continue from, open log window, first-step loss) from a checkpoint of the same
+    fingerprint."""
     if Path(setup.checkpoint).is_file():
         state = load_checkpoint(setup.checkpoint)
         if state["fingerprint"] == setup.fingerprint:
-            return restore(state, setup.model, optimizer), _Window(**state["extra"].get("window", {}))
+            extra = state["extra"]
+            return (restore(state, setup.model, optimizer), _Window(**extra.get("window", {})),
+                    extra.get("reference_loss"))
         print(f"{setup.desc}: {setup.checkpoint} was written for other params or data; starting afresh")
-    return 0, _Window()
+    return 0, _Window(), None
 
 
 def _set_schedules(setup: RunSetup, optimizer: torch.optim.Optimizer, step: int, total: int) -> dict[str, float]:
@@ -181,13 +234,15 @@ def train(setup: RunSetup, logger: StepLogger, stop_after: int | None = None,
     if the run were killed there."""
     total, cfg = sum(p.steps for p in setup.phases), setup.train
     optimizer = torch.optim.Adam(setup.model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    start, window = _resume(setup, optimizer) if resume else (0, _Window())
+    start, window, reference = _resume(setup, optimizer) if resume else (0, _Window(), None)
     logger.resume(start)
     # channels-last: ~8 % faster convolutions on CPU (oneDNN); the checkpoint loads either way.
-    setup.model.to(memory_format=torch.channels_last).train()
+    setup.model.to(setup.device, memory_format=torch.channels_last).train()
+    if start:                                   # the optimizer state follows its parameters' device
+        optimizer.load_state_dict(optimizer.state_dict())
     if setup.teacher is not None:
-        freeze_teacher(setup.teacher).to(memory_format=torch.channels_last)
-    source_iter = stream(setup.source, setup.batch_size, setup.seed, start, cfg.num_workers)
+        freeze_teacher(setup.teacher).to(setup.device, memory_format=torch.channels_last)
+    source_iter = stream(setup.source, setup.batch_size, setup.seed, start, cfg.num_workers, setup.device)
     phase_index, phase_start = phase_at(setup.phases, start)
     target_iter = _target_stream(setup, setup.phases[phase_index], start - phase_start)
     history: list[dict[str, float]] = []
@@ -201,20 +256,24 @@ def train(setup: RunSetup, logger: StepLogger, stop_after: int | None = None,
                 bar.write(f"{setup.desc}: step {step}: target phase {setup.phases[index].name!r}")
             schedules = _set_schedules(setup, optimizer, step, total)
             target = next(target_iter) if target_iter is not None else None
-            values = train_step(setup, optimizer, next(source_iter), target)
+            values = train_step(setup, optimizer, next(source_iter), target, step + 1)
+            reference = values["loss"] if reference is None else reference
+            check_loss_scale(values, reference, cfg.max_loss_ratio, step + 1)
             window.add({**values, **schedules})
             done = step + 1
             bar.update(1)
             bar.set_postfix({k: f"{v:.3g}" for k, v in values.items() if k.startswith("L") or k == "loss"},
                             refresh=False)
             if done % cfg.log_every == 0 or done == total:
+                check_model_finite(setup.model, done)
                 history.append({"step": done, **window.means()})
                 logger.log_step(done, window.means())
                 window = _Window()
             stopping = stop_after is not None and done >= stop_after
             if done % cfg.checkpoint_every == 0 or done == total or stopping:
+                check_model_finite(setup.model, done)
                 save_checkpoint(setup.checkpoint, setup.model, optimizer, done, setup.params,
-                                setup.fingerprint, {"window": window.state()})
+                                setup.fingerprint, {"window": window.state(), "reference_loss": reference})
             if stopping:
                 break
     finally:

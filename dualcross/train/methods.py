@@ -33,12 +33,16 @@ class Method:
     wide_aug: bool = False                   # params.wide_aug.resize_lim instead of data.augment's
     progressive: bool = False                # walk the shift's target phases (boston2singapore)
     evaluates: str | None = None             # evaluate_only: the method whose run is evaluated
+    target_forward: bool = False             # a target batch through the network every step even
+                                             # without a domain term (bn_adapt)
+    trains_on: Literal["source", "target"] = "source"   # whose labelled train split L_GT uses
     description: str = ""
 
     @property
     def uses_target(self) -> bool:
-        """Whether a step needs a target batch: only the domain discriminators look at it."""
-        return bool(self.terms & {"D1", "D2"})
+        """Whether a step needs a target batch: the domain discriminators look at it, and
+        bn_adapt passes it through the network for its BatchNorm statistics."""
+        return bool(self.terms & {"D1", "D2"}) or self.target_forward
 
     @property
     def needs_paint(self) -> bool:
@@ -55,8 +59,8 @@ class Method:
         """The dotted params keys a training stage of this method reads (for dvc.yaml ``params``);
         profile overrides of those sections are ``profiles.<profile>.<section>``."""
         if self.kind == "evaluate_only":
-            return ["profile", "seed"]                       # only tags: it points at a teacher run
-        keys = ["profile", "seed", "model", "train", "data", "grid", "labels.classes", "source.dataset",
+            return ["profile"]                               # only tags: it points at a teacher run
+        keys = ["profile", "model", "train", "data", "grid", "labels.classes", "source.dataset",
                 "tracking"]
         keys += [f"lambda_{t}" for t in TERMS if t in self.terms]
         return keys + (["wide_aug"] if self.wide_aug else [])
@@ -83,8 +87,15 @@ METHODS: dict[str, Method] = {m.name: m for m in (
     Method("dualcross", "student", "student", _DA | {"dp", "T"}, teacher="lidar_teacher",
            wide_aug=True, progressive=True,
            description="DualCross: L_GT + L_T + L_dp + L_D1 + L_D2, progressive on mixed shifts."),
-    Method("oracle", "evaluate_only", "lidar_teacher", evaluates="lidar_teacher",
-           description="The LiDAR teacher evaluated on the target (LiDAR there too): an upper bound."),
+    Method("bn_adapt", "student", "student", wide_aug=True, target_forward=True,
+           description="Control: Wide-range Aug. + target batches through the network in train mode "
+                       "(BatchNorm statistics adapt), no domain loss."),
+    Method("target_supervised", "student", "student", trains_on="target",
+           description="Control: the camera student (LSS recipe) trained on the target's labelled "
+                       "train split; the camera-only upper bound."),
+    Method("lidar_teacher_on_target", "evaluate_only", "lidar_teacher", evaluates="lidar_teacher",
+           description="The source-trained LiDAR teacher evaluated on the target with target LiDAR "
+                       "(the paper's 'oracle'); not an upper bound for camera students."),
 )}
 
 

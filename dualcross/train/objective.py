@@ -8,7 +8,7 @@ target forward without L_D1 / L_D2.
   used 0.1).
 * L_T: L2 between the student's and the frozen teacher's BEV decoder feature on source. The
   teacher runs in eval mode under ``no_grad`` with its parameters frozen, and never on target
-  batches (the official code did none of these, reference-code.md 9.4).
+  batches (the official code did none of these, docs/official-code.md §5).
 * L_dp: depth cross-entropy of the student's depth against the LiDAR distribution on source
   (mean over a per-class network's members).
 * L_D1 / L_D2: domain BCEs of the discriminators on the BEV decoder feature (D1) and on the
@@ -168,13 +168,23 @@ def add_parts(*groups: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
     return out
 
 
+def adapt_statistics(model: TrainedModel, batch: Batch) -> None:
+    """A forward pass of a target batch in train mode without gradients: only the BatchNorm
+    running statistics change (the bn_adapt control)."""
+    with torch.no_grad():
+        model.network(batch)
+
+
 def objective(model: TrainedModel, teacher: LiftSplatNet | None, source: Batch, target: Batch | None,
               weights: LossWeights, pos_weight: Sequence[float]) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
     """The loss of one step (one source and, when a D term is on, one target batch) and every
-    unweighted part, ``parts["loss"]`` being the weighted sum."""
+    unweighted part, ``parts["loss"]`` being the weighted sum. A target batch without a D term
+    only adapts the BatchNorm statistics (adapt_statistics)."""
     parts = source_parts(model, teacher, source, weights, pos_weight)
     if weights.uses_target:
         assert target is not None, "lambda_D1 / lambda_D2 > 0 need a target batch"
         parts = add_parts(parts, target_parts(model, target, weights))
+    elif target is not None:
+        adapt_statistics(model, target)
     loss = weighted_sum(parts, weights)
     return loss, {**parts, "loss": loss}

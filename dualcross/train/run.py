@@ -1,38 +1,51 @@
 """A training run from params: what the ``teacher`` and ``student`` stages call.
 
-A run folder holds:
+A run folder (a DVC output kept with ``persist``, so a killed run resumes) holds:
 
 * ``checkpoint.pt``: model (network + discriminators), optimizer, step, RNG states, params;
+* ``losses.csv``: the logged loss parts, lr and GRL coefficient per step, the whole curve (a
+  resumed run keeps the rows up to its resume step and appends); the stage's DVC plot file is
+  copied from it when training ends, so no row is lost when DVC re-runs the stage;
 * ``run.json``: method, kind, network role, shift, phases, steps, fingerprint, the teacher's run
   folder (relative), profile, seed, dataset, classes; written when training ends;
-* ``losses.csv``: the logged loss parts, lr and GRL coefficient per step (a DVC plot);
-* ``train_metrics.json``: the last logged window, steps, wall time and seconds per step.
+* ``train_metrics.json``: the steps and the last logged window of the curve.
 
-``oracle`` trains nothing: its folder holds only ``run.json`` pointing at the LiDAR teacher's
-checkpoint, so that every method's folder can be evaluated the same way.
+Nothing in it depends on the clock: timings are printed and logged to MLflow only. The MLflow
+run id is kept beside the folder (``<folder>.mlflow.json``, not a DVC output: an id differs run
+to run), so a resumed training continues the same MLflow run with the whole curve.
+
+``lidar_teacher_on_target`` trains nothing: its folder holds only ``run.json`` pointing at the
+LiDAR teacher's checkpoint, so that every method's folder can be evaluated the same way.
 """
 from __future__ import annotations
 
+import csv
 import dataclasses
 import hashlib
 import json
 import os
+import random
+import shutil
+import time
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from dualcross.config import Params, from_dict
+from dualcross.data.cache import cache_digest
 from dualcross.model.factory import build_network
 from dualcross.model.network import LiftSplatNet
-from dualcross.train.checkpoint import files_signature, fingerprint, load_checkpoint
+from dualcross.runtime import configure
+from dualcross.train.checkpoint import fingerprint, load_checkpoint
 from dualcross.train.data import dataset_of, load_manifest, make_dataset, source_focal
 from dualcross.train.loop import Phase, RunSetup, train
 from dualcross.train.methods import Method, get_method
 from dualcross.train.objective import LossWeights, TrainedModel, build_heads
 
 CHECKPOINT, RUN_INFO, LOSSES, TRAIN_METRICS = "checkpoint.pt", "run.json", "losses.csv", "train_metrics.json"
-CACHE_FILES = ("index.json", "labels.npz", "points.npy", "offsets.npy")
-UNTRAINED_KEYS = ("eval", "tracking", "methods", "shifts", "profiles", "profile")
+# Params sections a training does not read (evaluation, tracking, the DAG's lists).
+UNTRAINED_KEYS = ("eval", "tracking", "methods", "shifts", "profiles", "profile", "seeds")
 
 
 def read_run_info(run_dir: Path) -> dict:
@@ -43,7 +56,7 @@ def read_run_info(run_dir: Path) -> dict:
 
 
 def checkpoint_of(run_dir: Path, info: dict) -> Path:
-    """The checkpoint a run folder stands for (oracle: the LiDAR teacher's)."""
+    """The checkpoint a run folder stands for (lidar_teacher_on_target: the LiDAR teacher's)."""
     return (Path(run_dir) / info.get("checkpoint", CHECKPOINT)).resolve()
 
 
@@ -77,7 +90,8 @@ def load_network(run_dir: Path, cache_geometry: bool = False,
     return network, params, info
 
 
-def _load_teacher(method: Method, teacher_dir: Path | None, params: Params) -> tuple[LiftSplatNet | None, dict | None]:
+def _load_teacher(method: Method, teacher_dir: Path | None, params: Params,
+                  seed: int) -> tuple[LiftSplatNet | None, dict | None]:
     if method.teacher is None:
         return None, None
     if teacher_dir is None:
@@ -86,6 +100,9 @@ def _load_teacher(method: Method, teacher_dir: Path | None, params: Params) -> t
     if info["method"] != method.teacher:
         raise ValueError(f"method {method.name!r} needs a {method.teacher!r} teacher, but {teacher_dir} "
                          f"holds a {info['method']!r} run")
+    if info["seed"] != seed:
+        raise ValueError(f"the teacher in {teacher_dir} was trained with seed {info['seed']}, this run has "
+                         f"seed {seed}: each seed distils from its own teacher")
     same = (teacher_params.model.bev_decoder, teacher_params.model.heads, teacher_params.grid,
             teacher_params.labels.classes) == (params.model.bev_decoder, params.model.heads, params.grid,
                                                params.labels.classes)
@@ -95,11 +112,12 @@ def _load_teacher(method: Method, teacher_dir: Path | None, params: Params) -> t
     return teacher, info
 
 
-def _phases(method: Method, manifest: dict, params: Params, cache_root: Path, focal) -> list[Phase]:
+def _phases(method: Method, manifest: dict, params: Params, cache_root: Path, focal, seed: int) -> list[Phase]:
     """One phase per target training set: the shift's phases then the full target when the method
     is progressive and the shift has phases, else the full target only."""
-    if method.kind == "teacher":
-        return [Phase("source", params.train.teacher_steps, None)]
+    if method.kind == "teacher" or method.trains_on == "target":
+        steps = params.train.teacher_steps if method.kind == "teacher" else params.train.student_steps
+        return [Phase("source" if method.kind == "teacher" else manifest["target"], steps, None)]
     named = list(manifest.get("phases", {}).items()) if method.progressive else []
     targets = [(name, parts["target_train"]) for name, parts in named]
     targets.append((manifest["target"], manifest["target_train"]))
@@ -111,25 +129,28 @@ def _phases(method: Method, manifest: dict, params: Params, cache_root: Path, fo
     else:
         steps = [params.train.student_steps]
     uses_target = method.uses_target
-    return [Phase(name, n, make_dataset(cache_root, name, scenes, params, train=True, label=1,
+    return [Phase(name, n, make_dataset(cache_root, name, scenes, params, train=True, label=1, seed=seed,
                                         wide_aug=method.wide_aug, focal=focal) if uses_target else None)
             for (name, scenes), n in zip(targets, steps)]
 
 
-def run_fingerprint(params: Params, method: Method, manifest: dict, cache_root: Path,
+def run_fingerprint(params: Params, method: Method, manifest: dict, cache_root: Path, seed: int,
                     teacher_info: dict | None, weights: dict[str, float]) -> str:
+    """What a run trains on: its params, seed, scenes, the cache's content digest and its
+    teacher. A checkpoint resumes only under the same fingerprint."""
     trained = {k: v for k, v in dataclasses.asdict(params).items() if k not in UNTRAINED_KEYS}
     folders = {dataset_of(manifest["source"]), dataset_of(manifest["target"])}
-    data = [files_signature([Path(cache_root) / f / name for name in CACHE_FILES]) for f in sorted(folders)]
+    data = [cache_digest(Path(cache_root) / f) for f in sorted(folders)]
     teacher = None if teacher_info is None else (teacher_info["fingerprint"], teacher_info["steps"])
-    return fingerprint(method.name, trained, manifest, data, teacher, weights)
+    return fingerprint(method.name, seed, trained, manifest, data, teacher, weights)
 
 
 def prepare(params: Params, method_name: str, shift: str, splits_dir: Path, cache_root: Path,
-            out_dir: Path, teacher_dir: Path | None = None,
-            weights: dict[str, float] | None = None) -> tuple[RunSetup, dict]:
-    """The RunSetup of a method on a shift, and the run info to write when it ends. ``weights``
-    (from an objective file) replace ``method.weights(params)``; they must switch on the same terms."""
+            out_dir: Path, teacher_dir: Path | None = None, weights: dict[str, float] | None = None,
+            *, seed: int) -> tuple[RunSetup, dict]:
+    """The RunSetup of a method on a shift with a training seed, and the run info to write when
+    it ends. ``weights`` (from an objective file) replace ``method.weights(params)``; they must
+    switch on the same terms."""
     method = get_method(method_name)
     if method.kind == "evaluate_only":
         raise ValueError(f"method {method.name!r} is not trained; see write_pointer_run")
@@ -139,58 +160,71 @@ def prepare(params: Params, method_name: str, shift: str, splits_dir: Path, cach
         raise ValueError(f"objective weights {weights} do not switch on the terms of {method.name!r} ({expected})")
     weights = dict(weights if weights is not None else expected)
     loss_weights = LossWeights.from_dict(weights)
-    teacher, teacher_info = _load_teacher(method, teacher_dir, params)
-    torch.manual_seed(params.seed)
+    teacher, teacher_info = _load_teacher(method, teacher_dir, params, seed)
+    runtime = configure(params.train.threads, params.train.precision, params.train.device)
+    # Every random draw of training goes through torch's generator or the data's seeded ones;
+    # NumPy's and Python's global generators are seeded too, because checkpoints store their
+    # states and must be a pure function of the run (bit-identical files run to run).
+    torch.manual_seed(seed)
+    np.random.seed(seed)
+    random.seed(seed)
     network = build_network(params.model, params.grid, params.data.final_dim, len(params.labels.classes),
                             method.network)
     model = TrainedModel(network, build_heads(network, params.model, loss_weights))
     focal = source_focal(cache_root, manifest, params)
-    source = make_dataset(cache_root, manifest["source"], manifest["source_train"], params, train=True,
-                          label=0, wide_aug=method.wide_aug, with_paint=method.needs_paint)
-    phases = _phases(method, manifest, params, cache_root, focal)
+    if method.trains_on == "target":
+        source = make_dataset(cache_root, manifest["target"], manifest["target_train"], params, train=True,
+                              label=1, seed=seed, wide_aug=method.wide_aug, focal=focal)
+    else:
+        source = make_dataset(cache_root, manifest["source"], manifest["source_train"], params, train=True,
+                              label=0, seed=seed, wide_aug=method.wide_aug, with_paint=method.needs_paint)
+    phases = _phases(method, manifest, params, cache_root, focal, seed)
     batch_size = params.train.teacher_batch_size if method.kind == "teacher" else params.train.student_batch_size
     out_dir = Path(out_dir)
-    run_fp = run_fingerprint(params, method, manifest, cache_root, teacher_info, weights)
+    run_fp = run_fingerprint(params, method, manifest, cache_root, seed, teacher_info, weights)
     setup = RunSetup(model=model, teacher=teacher, weights=loss_weights, source=source, phases=phases,
-                     batch_size=batch_size, train=params.train, seed=params.seed,
+                     batch_size=batch_size, train=params.train, seed=seed,
                      checkpoint=out_dir / CHECKPOINT, params=dataclasses.asdict(params),
-                     fingerprint=run_fp, desc=f"{method.name} {shift}")
+                     fingerprint=run_fp, desc=f"{method.name} {shift} seed {seed}",
+                     autocast=runtime.autocast, target_forward=method.uses_target, device=runtime.device)
     info = {"method": method.name, "kind": method.kind, "network": method.network, "shift": shift,
-            "source": manifest["source"], "target": manifest["target"],
+            "source": manifest["source"], "target": manifest["target"], "trains_on": method.trains_on,
             "phases": [{"name": p.name, "steps": p.steps} for p in phases],
             "steps": sum(p.steps for p in phases), "fingerprint": run_fp,
             "teacher": os.path.relpath(Path(teacher_dir).resolve(), out_dir.resolve()) if teacher_dir else None,
-            "weights": weights, "profile": params.profile, "seed": params.seed,
-            "dataset": params.source.dataset, "classes": list(params.labels.classes)}
+            "weights": weights, "profile": params.profile, "seed": seed, "precision": runtime.precision,
+            "device": runtime.device.type,
+            "threads": runtime.threads, "dataset": params.source.dataset, "classes": list(params.labels.classes)}
     return setup, info
 
 
-def write_pointer_run(method_name: str, shift: str, teacher_dir: Path, out_dir: Path, params: Params) -> dict:
-    """The run folder of an evaluate-only method (oracle): run.json pointing at the checkpoint
-    of the run it evaluates."""
+def write_pointer_run(method_name: str, shift: str, teacher_dir: Path, out_dir: Path, params: Params,
+                      seed: int) -> dict:
+    """The run folder of an evaluate-only method (lidar_teacher_on_target): run.json pointing at
+    the checkpoint of the run it evaluates."""
     method = get_method(method_name)
     teacher = read_run_info(teacher_dir)
-    if teacher["method"] != method.evaluates or teacher["shift"] != shift:
-        raise ValueError(f"{method.name!r} evaluates a {method.evaluates!r} run of {shift}; {teacher_dir} holds "
-                         f"{teacher['method']!r} of {teacher['shift']}")
+    if teacher["method"] != method.evaluates or teacher["shift"] != shift or teacher["seed"] != seed:
+        raise ValueError(f"{method.name!r} evaluates a {method.evaluates!r} run of {shift}, seed {seed}; "
+                         f"{teacher_dir} holds {teacher['method']!r} of {teacher['shift']}, seed {teacher['seed']}")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     checkpoint = checkpoint_of(teacher_dir, teacher)
-    # The checkpoint's hash: a retrained teacher changes this file, so DVC re-evaluates the oracle.
+    # The checkpoint's hash: a retrained teacher changes this file, so DVC re-evaluates it.
     digest = hashlib.sha256(checkpoint.read_bytes()).hexdigest()
     info = {**teacher, "method": method.name, "kind": method.kind, "evaluates": method.evaluates,
             "checkpoint": os.path.relpath(checkpoint, out_dir.resolve()), "checkpoint_sha256": digest,
-            "profile": params.profile, "seed": params.seed}
+            "profile": params.profile, "seed": seed}
     write_json(out_dir / RUN_INFO, info)
     return info
 
 
 def write_json(path: Path, value) -> None:
-    """Write JSON atomically (tmp + os.replace)."""
+    """Write JSON atomically (tmp + os.replace). NaN and infinity are refused (not JSON)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(value, indent=1, sort_keys=False) + "\n")
+    tmp.write_text(json.dumps(value, indent=1, sort_keys=False, allow_nan=False) + "\n")
     os.replace(tmp, path)
 
 
@@ -203,39 +237,75 @@ def read_objective(path: Path, method_name: str) -> dict[str, float]:
     return {k: float(v) for k, v in objective["weights"].items()}
 
 
+def curve_summary(losses: Path) -> dict:
+    """The last row of a run's loss curve (its final logged window) and the row count."""
+    with Path(losses).open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        return {"logged_rows": 0, "final": {}}
+    final = {k: (int(v) if k == "step" else float(v)) for k, v in rows[-1].items() if v != ""}
+    return {"logged_rows": len(rows), "final": final}
+
+
+def sidecar_path(out_dir: Path) -> Path:
+    """Where a run folder's MLflow run id is kept: beside the folder, outside the DVC output."""
+    out_dir = Path(out_dir)
+    return out_dir.with_name(out_dir.name + ".mlflow.json")
+
+
+def _resumable_step(setup: RunSetup) -> int:
+    """The step a training would resume from (0: none), without loading the model."""
+    if not setup.checkpoint.is_file():
+        return 0
+    state = load_checkpoint(setup.checkpoint)
+    return int(state["step"]) if state["fingerprint"] == setup.fingerprint else 0
+
+
 def execute(params: Params, method_name: str, shift: str, splits_dir: Path, cache_root: Path, out_dir: Path,
-            teacher_dir: Path | None, stage: str, resume: bool = True, stop_after: int | None = None,
-            weights: dict[str, float] | None = None, losses: Path | None = None,
-            train_metrics: Path | None = None) -> dict:
-    """Train (or, for oracle, point at) a method's run folder, tracked as one MLflow run; returns
-    the run info. The tracking store is opened before any data or model is built. ``losses`` and
-    ``train_metrics`` default to ``<out>/losses.csv`` and ``<out>/train_metrics.json``."""
+            teacher_dir: Path | None, stage: str, *, seed: int, resume: bool = True,
+            stop_after: int | None = None, weights: dict[str, float] | None = None,
+            losses: Path | None = None, train_metrics: Path | None = None) -> dict:
+    """Train (or, for an evaluate-only method, point at) a method's run folder, tracked as one
+    MLflow run; returns the run info. The tracking store is opened before training. ``losses``
+    (a plot file) and ``train_metrics`` are copies of the run folder's curve and summary."""
     from dualcross import tracking
     method = get_method(method_name)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    losses = Path(losses) if losses else out_dir / LOSSES
-    train_metrics = Path(train_metrics) if train_metrics else out_dir / TRAIN_METRICS
     if method.kind == "evaluate_only":
         if teacher_dir is None:
             raise ValueError(f"{method.name!r} needs --teacher, the {method.evaluates!r} run folder")
-        return write_pointer_run(method.name, shift, Path(teacher_dir), out_dir, params)
-    flat = {k: v for k, v in dataclasses.asdict(params).items() if k != "profiles"}
-    tags = tracking.run_tags(stage, shift, method.name, params.profile, params.seed)
+        return write_pointer_run(method.name, shift, Path(teacher_dir), out_dir, params, seed)
+    setup, info = prepare(params, method.name, shift, splits_dir, cache_root, out_dir, teacher_dir, weights,
+                          seed=seed)
+    start = _resumable_step(setup) if resume else 0
+    flat = {k: v for k, v in dataclasses.asdict(params).items() if k not in ("profiles", "seeds")}
+    tags = tracking.run_tags(stage, shift, method.name, params.profile, seed)
+    tags.update({"fingerprint": setup.fingerprint, "checkpoint": tracking.repo_relative(setup.checkpoint),
+                 "precision": info["precision"], "threads": str(info["threads"])})
     with tracking.start_run(experiment=params.tracking.experiment, stage=stage, name=f"{stage}/{shift}/{method.name}",
-                            tags=tags, params=flat, csv_path=losses) as run:
-        setup, info = prepare(params, method.name, shift, splits_dir, cache_root, out_dir, teacher_dir, weights)
+                            tags=tags, params={**flat, "seed": seed, "method_weights": info["weights"]},
+                            csv_path=out_dir / LOSSES, sidecar=sidecar_path(out_dir), resume_from=start,
+                            fingerprint=setup.fingerprint) as run:
         (out_dir / RUN_INFO).unlink(missing_ok=True)       # a finished run is marked only at its end
-        run.set_tags({"checkpoint": str(setup.checkpoint.resolve()), "fingerprint": setup.fingerprint})
+        began = time.perf_counter()
         result = train(setup, run, stop_after=stop_after, resume=resume)
-        metrics = {"steps": result.steps, "resumed_from": result.resumed_from, "wall_s": result.wall_s,
-                   "s_per_step": result.s_per_step, "final": result.final}
-        write_json(train_metrics, metrics)
-        run.log_metrics({"final": result.final, "s_per_step": result.s_per_step})
-        run.log_artifact(train_metrics)
-        run.log_artifact(losses)
+        wall = time.perf_counter() - began
+        summary = {"steps": result.steps, **curve_summary(out_dir / LOSSES)}
+        write_json(out_dir / TRAIN_METRICS, summary)
+        if result.steps > result.resumed_from:
+            per_step = wall / (result.steps - result.resumed_from)
+            print(f"{setup.desc}: {result.steps - result.resumed_from} steps in {wall:.0f} s "
+                  f"({per_step:.3f} s/step, {info['precision']}, {info['threads']} thread(s))")
+            run.log_metrics({"s_per_step": per_step, "wall_s": wall})
+        run.log_artifact(out_dir / TRAIN_METRICS)
+        run.log_artifact(out_dir / LOSSES)
         if params.tracking.log_checkpoint:
             run.log_artifact(setup.checkpoint)
         if result.steps == info["steps"]:
             write_json(out_dir / RUN_INFO, info)
+    for copy, original in ((losses, out_dir / LOSSES), (train_metrics, out_dir / TRAIN_METRICS)):
+        if copy is not None and Path(copy).resolve() != original.resolve():
+            Path(copy).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(original, copy)
     return info

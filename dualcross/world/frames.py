@@ -40,6 +40,7 @@ class SceneJob:
     t0_us: int                # scene start timestamp, microseconds
     log_name: str
     vehicle: str
+    split: str = "train"      # train | val: the map region the ego drives in
 
 
 class FileLayout:

@@ -8,13 +8,17 @@ Layout written under ``out``::
         maps/expansion/<loc>.json  map expansion v1.3;  maps/<hash>.png  semantic prior
     lyft/                          a Lyft data_path: LyftDataset(data_path=..., json_path=.../data)
         data/*.json, images/, lidar/, maps/map_raster_palo_alto.png
-    world.json                     what was generated (counts, timing), for the record
+    <dataset>/world_split.json     the world's own train / val scene lists (like the devkit's
+                                   official split): train scenes are driven in the map's training
+                                   region, val scenes in its held-out region (WorldConfig.regions)
+    world.json                     what was generated (counts), for the record
+
+Nothing here depends on the clock or the machine: the same config writes the same bytes.
 """
 from __future__ import annotations
 
 import json
 import multiprocessing as mp
-import time
 from dataclasses import asdict
 from pathlib import Path
 
@@ -36,6 +40,7 @@ from dualcross.world.styles import LYFT_CITY, city_style
 from dualcross.world.tables import TableBuilder, token
 
 NUSCENES_VERSION = "v1.0-synthetic"
+WORLD_SPLIT = "world_split.json"
 LYFT_LOCATION_MAP = "maps/map_raster_palo_alto.png"
 _NEAR_M = 40.0            # objects this close to the ego's mid-scene position count for the description
 
@@ -123,10 +128,11 @@ def _describe(scene: Scene, net: RoadNetwork, night: bool, rain: bool, rng: np.r
 
 
 def plan_jobs(cfg: WorldConfig) -> list[SceneJob]:
+    """One job per scene: every group's train scenes, then its val scenes, numbered per dataset."""
     jobs = []
     counters = {"nuscenes": 0, "lyft": 0}
     for group in cfg.scenes:
-        for _ in range(group.count):
+        for split in ["train"] * group.train + ["val"] * group.val:
             i = len(jobs)
             n = counters[group.dataset]
             counters[group.dataset] += 1
@@ -143,15 +149,16 @@ def plan_jobs(cfg: WorldConfig) -> list[SceneJob]:
                 name = f"{vehicle}-lidar0-{t0 * 1000}-{(t0 + 20_000_000) * 1000}"
             jobs.append(SceneJob(index=i, dataset=group.dataset, name=name, description="",
                                  location=group.location, night=night, rain=rain, seed=cfg.seed,
-                                 t0_us=t0, log_name=log, vehicle=vehicle))
+                                 t0_us=t0, log_name=log, vehicle=vehicle, split=split))
     return jobs
 
 
 def scene_of(job: SceneJob, cfg: WorldConfig, scenery: Scenery) -> tuple[Scene, np.random.Generator]:
-    """The dynamic scene of a job (deterministic from the world seed and the job index)."""
+    """The dynamic scene of a job (deterministic from the world seed and the job index), its ego
+    driving inside the map region of the job's split."""
     rng = np.random.default_rng([cfg.seed, job.index, 0])
     duration = (cfg.samples_per_scene - 1) * 0.5 + 0.6
-    return build_scene(scenery.network, duration, rng), rng
+    return build_scene(scenery.network, duration, rng, region=cfg.regions()[job.split]), rng
 
 
 def _run_job(args):
@@ -171,7 +178,6 @@ def _run_job(args):
 
 def generate(cfg: WorldConfig, out: Path, workers: int = 2) -> dict:
     """Generate the world into ``out`` (see the module docstring); returns a summary dict."""
-    start = time.time()
     out = Path(out)
     jobs = plan_jobs(cfg)
     locations = sorted({j.location for j in jobs})
@@ -189,8 +195,7 @@ def generate(cfg: WorldConfig, out: Path, workers: int = 2) -> dict:
         for s in res["sensors"]:
             b.sensor(s["channel"], s["modality"])
         b.extend(res["records"])
-    summary = {"scenes": len(jobs), "samples": len(jobs) * cfg.samples_per_scene, "seconds": 0.0,
-               "datasets": {}}
+    summary = {"scenes": len(jobs), "samples": len(jobs) * cfg.samples_per_scene, "datasets": {}}
     for ds, b in builders.items():
         if not b.tables["scene"]:
             continue
@@ -211,10 +216,12 @@ def generate(cfg: WorldConfig, out: Path, workers: int = 2) -> dict:
             b.tables["map"].append({"token": token(ds, "map", loc), "log_tokens": logs,
                                     "category": "semantic_prior", "filename": filename})
         b.write(root / (NUSCENES_VERSION if ds == "nuscenes" else "data"))
-        summary["datasets"][ds] = {"scenes": len(b.tables["scene"]), "samples": len(b.tables["sample"])}
+        split = {name: sorted(r["job"].name for r in results if r["job"].dataset == ds and r["job"].split == name)
+                 for name in ("train", "val")}
+        (root / WORLD_SPLIT).write_text(json.dumps(split, indent=1))
+        summary["datasets"][ds] = {"scenes": len(b.tables["scene"]), "samples": len(b.tables["sample"]),
+                                   "train_scenes": len(split["train"]), "val_scenes": len(split["val"])}
     brightness = [v for r in results for v in r["stats"]["brightness"]]
-    summary["seconds"] = round(time.time() - start, 1)
-    summary["samples_per_second"] = round(summary["samples"] / max(summary["seconds"], 1e-6), 3)
     summary["mean_brightness"] = float(np.mean(brightness)) if brightness else 0.0
     (out / "world.json").write_text(json.dumps(summary, indent=2))
     return summary

@@ -80,18 +80,40 @@ def _vehicle(rng, style: CityStyle, cars_only: bool = False):
     return cat, size, tuple(np.clip(rgb * rng.uniform(0.85, 1.15), 0, 1))
 
 
+def _inside(mover: Mover, duration: float, region: tuple[float, float] | None) -> bool:
+    """Whether the drive's ego x stays in ``region`` (checked every 0.25 s, a drive is < 10 m/s)."""
+    if region is None:
+        return True
+    xs = [mover.pose(t)[0][0] for t in np.arange(-0.2, duration + 0.25, 0.25)]
+    return region[0] <= min(xs) and max(xs) <= region[1]
+
+
 def build_scene(net: RoadNetwork, duration: float, rng: np.random.Generator, radius: float = 80.0,
-                max_tries: int = 50) -> Scene:
-    """Pick an ego drive on a lane long enough for ``duration`` and populate its surroundings."""
+                max_tries: int = 400, region: tuple[float, float] | None = None) -> Scene:
+    """Pick an ego drive on a lane long enough for ``duration`` and populate its surroundings.
+
+    ``region`` (x_lo, x_hi), map frame: the ego stays inside it for the whole drive. The world
+    drives its train and val scenes in two such regions far enough apart that no labelled BEV
+    window of one overlaps the other (WorldConfig.regions)."""
     lanes = net.driving_lanes()
-    for _ in range(max_tries):
+    if region is not None:
+        lanes = [ln for ln in lanes if ln.centreline.bounds[0] < region[1] and ln.centreline.bounds[2] > region[0]]
+    ego = None
+    for _ in range(max_tries if lanes else 0):
         lane = lanes[rng.integers(len(lanes))]
         speed = 0.0 if rng.random() < 0.12 else rng.uniform(3.0, 9.0)
         need = speed * duration + 12.0
-        if lane.centreline.length > need + 10.0:
+        if lane.centreline.length <= need + 10.0:
+            continue
+        s0 = rng.uniform(5.0, lane.centreline.length - need)
+        candidate = Mover(lane.centreline, s0, speed, (4.6, 1.9, 1.7), "vehicle.car", (0.9, 0.9, 0.9), False)
+        if _inside(candidate, duration, region):
+            ego = candidate
             break
-    s0 = rng.uniform(5.0, lane.centreline.length - need)
-    ego = Mover(lane.centreline, s0, speed, (4.6, 1.9, 1.7), "vehicle.car", (0.9, 0.9, 0.9), False)
+    if ego is None:
+        raise ValueError(f"{net.location}: no lane holds a {duration:.1f} s drive inside x in {region} m "
+                         f"after {max_tries} tries; enlarge world.map_size_m or the region")
+    s0 = ego.s0
     centre = Point(*ego.pose(duration / 2)[0])
     movers: list[Mover] = []
     style = net.style

@@ -1,0 +1,192 @@
+"""The paper's claims, each tested by a comparison of this pipeline's runs, with a verdict.
+
+A comparison "A beats B" on a shift and class is the mean over seeds of the paired difference
+A - B of target-val IoU (the same seed's runs of both methods; seed s of every method shares its
+teacher and data order), with the half-width of its 95 % interval (Student t, n - 1 degrees of
+freedom). Its verdict:
+
+* **holds**: the whole interval is above 0;
+* **does not hold**: the whole interval is below 0;
+* **inconclusive**: the interval contains 0 (or there is one seed, so no interval).
+
+A claim made of several comparisons holds when all of them hold, does not hold when any of them
+does not, and is inconclusive otherwise. A difference between two shifts' gains (claim C4) uses
+Welch's interval for the difference of two independent means. A claim whose runs are not in the
+pipeline says "not run" and what it needs. Nothing here is tuned: the verdicts are what the runs
+give.
+"""
+from __future__ import annotations
+
+import math
+
+from dualcross.report.results import Lookup, mean_ci
+
+HOLDS, FAILS, UNSURE, NOT_RUN = "holds", "does not hold", "inconclusive", "not run"
+MAIN_SHIFTS = ("day2night", "dry2rain", "boston2singapore", "nuscenes2lyft")
+SHIFT_CLASSES = {"nuscenes2lyft": ("vehicle",), "lyft2nuscenes": ("vehicle",)}
+BASELINES = ("lss", "wide_aug", "vanilla_da", "depth_supv_da", "input_fusion_teacher", "monolayout", "oft")
+
+
+def classes_of(shift: str) -> tuple[str, ...]:
+    return SHIFT_CLASSES.get(shift, ("vehicle", "road", "lane"))
+
+
+def verdict(mean: float, ci: float | None) -> str:
+    if ci is None:
+        return UNSURE
+    if mean - ci > 0:
+        return HOLDS
+    if mean + ci < 0:
+        return FAILS
+    return UNSURE
+
+
+def combine(verdicts: list[str]) -> str:
+    if not verdicts or all(v == NOT_RUN for v in verdicts):
+        return NOT_RUN
+    if FAILS in verdicts:
+        return FAILS
+    if all(v == HOLDS for v in verdicts):
+        return HOLDS
+    return UNSURE
+
+
+def paired(lookup: Lookup, shift: str, cls: str, a: str, b: str) -> dict:
+    """The comparison "a beats b" on a shift and class (module docstring)."""
+    sa, sb = lookup.seeds(shift, a, cls), lookup.seeds(shift, b, cls)
+    seeds = sorted(set(sa) & set(sb))
+    base = {"shift": shift, "class": cls, "a": a, "b": b, "seeds": seeds}
+    if not seeds:
+        missing = [m for m, s in ((a, sa), (b, sb)) if not s]
+        return {**base, "n": 0, "mean": None, "ci95": None, "verdict": NOT_RUN,
+                "missing": missing}
+    diffs = [sa[s] - sb[s] for s in seeds]
+    mean, ci = mean_ci(diffs)
+    return {**base, "n": len(seeds), "diffs": [round(d, 3) for d in diffs], "mean": round(mean, 3),
+            "ci95": None if ci is None else round(ci, 3), "verdict": verdict(mean, ci)}
+
+
+def welch(first: dict, second: dict) -> dict:
+    """The comparison "first's mean difference exceeds second's" (independent samples)."""
+    base = {"first": first, "second": second}
+    if first["verdict"] == NOT_RUN or second["verdict"] == NOT_RUN:
+        return {**base, "mean": None, "ci95": None, "verdict": NOT_RUN}
+    x, y = first["diffs"], second["diffs"]
+    if len(x) < 2 or len(y) < 2:
+        return {**base, "mean": round(first["mean"] - second["mean"], 3), "ci95": None, "verdict": UNSURE}
+    from scipy.stats import t
+
+    def var(v):
+        m = sum(v) / len(v)
+        return sum((e - m) ** 2 for e in v) / (len(v) - 1)
+    va, vb = var(x) / len(x), var(y) / len(y)
+    se = math.sqrt(va + vb)
+    dof = (va + vb) ** 2 / ((va ** 2 / (len(x) - 1) + vb ** 2 / (len(y) - 1)) or 1e-12)
+    mean = first["mean"] - second["mean"]
+    ci = float(t.ppf(0.975, dof)) * se if se > 0 else 0.0
+    return {**base, "mean": round(mean, 3), "ci95": round(ci, 3), "dof": round(dof, 2),
+            "verdict": verdict(mean, ci)}
+
+
+def not_run(cid: str, statement: str, table: str, needs: str) -> dict:
+    return {"id": cid, "statement": statement, "paper_table": table, "comparisons": [], "verdict": NOT_RUN,
+            "needs": needs}
+
+
+def evaluate_claims(lookup: Lookup, context: dict) -> list[dict]:
+    """Every claim with its comparisons and verdict (module docstring)."""
+    claims = []
+
+    c1 = [paired(lookup, shift, cls, "dualcross", base) for shift in MAIN_SHIFTS for cls in classes_of(shift)
+          for base in BASELINES]
+    ran = [c for c in c1 if c["verdict"] != NOT_RUN]
+    claims.append({"id": "C1", "statement": "DualCross beats every baseline on the target of each shift",
+                   "paper_table": "Tables 1-3 (d2n-d2r, b2s, n2l)", "comparisons": c1,
+                   "verdict": combine([c["verdict"] for c in ran]),
+                   "note": "baselines without runs (MonoLayout, OFT until implemented) are left out of the verdict"
+                   if len(ran) < len(c1) else None})
+
+    claims.append(not_run("C2", "Naive LiDAR depth supervision alone (LSS + L_dp, no DA, no teacher) does not "
+                          "help: it is not better than LSS", "Table supp-lidar-supp-other / ablation_modules row 2",
+                          "the ablation method LSS + L_dp (the ablation tables' issue)"))
+
+    steps = (("wide augmentation", "wide_aug", "lss"), ("adversarial DA", "vanilla_da", "wide_aug"),
+             ("depth supervision", "depth_supv_da", "vanilla_da"), ("LiDAR teacher", "dualcross", "depth_supv_da"))
+    c3 = [{**paired(lookup, "day2night", "vehicle", a, b), "module": name} for name, a, b in steps]
+    claims.append({"id": "C3", "statement": "Each module adds (day→night, vehicle): wide augmentation, adversarial "
+                   "DA, depth supervision, LiDAR teacher", "paper_table": "Table 4 (ablation_modules)",
+                   "comparisons": c3, "verdict": combine([c["verdict"] for c in c3])})
+
+    gains = [paired(lookup, shift, "vehicle", "depth_supv_da", "vanilla_da") for shift in ("day2night", "dry2rain")]
+    c4 = welch(*gains)
+    claims.append({"id": "C4", "statement": "Depth supervision and mid-layer alignment help day→night more than "
+                   "dry→rain (vehicle)", "paper_table": "Table 7 (ablation_different_type)",
+                   "comparisons": [{"part": "depth supervision: (Depth-Supv DA - Vanilla DA) on day→night minus on "
+                                    "dry→rain", **c4}],
+                   "verdict": c4["verdict"],
+                   "note": "only the depth-supervision half is tested; mid-layer alignment (final only vs mid + "
+                           "final) needs the alignment-place ablation, not run yet"})
+
+    claims.append(not_run("C5", "The point-number distribution is the best depth ground truth (against majority, "
+                          "random, softmax)", "Table depth-supervision", "the depth-GT signal ablation rows"))
+    claims.append(not_run("C6", "Feature supervision from the teacher beats soft labels (distilled logits)",
+                          "Table teacher-supervision", "the teacher-supervision ablation rows"))
+    claims.append(not_run("C7", "Denser LiDAR (more aggregated sweeps) helps the student", "Figure lidar-sweep",
+                          "the LiDAR-density runs (1-5 sweeps)"))
+    claims.append(not_run("C8", "Progressive DA beats vanilla DA under the mixed shift (Boston→Singapore)",
+                          "Table 6 (ablation_domain_mixed)", "the Progressive DA method"))
+
+    c9 = [paired(lookup, shift, cls, "vanilla_da", "bn_adapt") for shift in MAIN_SHIFTS for cls in classes_of(shift)]
+    claims.append({"id": "C9", "statement": "(this pipeline's) The adversarial gain exceeds the BN-adaptation control: "
+                   "Vanilla DA beats BN adaptation alone on every shift and class", "paper_table": None,
+                   "comparisons": c9, "verdict": combine([c["verdict"] for c in c9 if c["verdict"] != NOT_RUN])})
+    for claim in claims:
+        claim.setdefault("note", None)
+        claim.setdefault("needs", None)
+    return claims
+
+
+def _fmt(c: dict) -> str:
+    if c.get("mean") is None:
+        return "not run"
+    if c.get("ci95") is None:
+        return f"{c['mean']:+.1f} (n = {c.get('n', '?')}, no interval)"
+    return f"{c['mean']:+.1f} ± {c['ci95']:.1f}"
+
+
+def render_claims(claims: list[dict], context: dict) -> str:
+    seeds = context.get("seeds", [])
+    lines = ["# The paper's claims, tested", "",
+             f"Each comparison is the mean over seeds ({', '.join(map(str, seeds))}; n = {len(seeds)}) of the "
+             "paired difference in target-val IoU (percentage points) ± the half-width of its 95 % interval "
+             "(Student t). A comparison **holds** when its interval lies above 0, **does not hold** when it lies "
+             "below 0, and is **inconclusive** when it contains 0. A claim holds when all its comparisons hold and "
+             "does not hold when any does not. Verdicts are reported as they come out; nothing was tuned on target "
+             "val.", "",
+             "| claim | statement | verdict |", "|---|---|---|"]
+    for c in claims:
+        lines.append(f"| {c['id']} | {c['statement']} | **{c['verdict']}** |")
+    for c in claims:
+        lines += ["", f"## {c['id']}: {c['statement']}", "",
+                  f"Paper: {c['paper_table'] or '— (not in the paper)'}. Verdict: **{c['verdict']}**."]
+        if c.get("needs"):
+            lines += ["", f"Not run: needs {c['needs']}."]
+        if c.get("note"):
+            lines += ["", f"Note: {c['note']}."]
+        comps = c["comparisons"]
+        if not comps:
+            continue
+        lines += ["", "| comparison | difference (pp) | verdict |", "|---|---|---|"]
+        for comp in comps:
+            if "first" in comp:
+                lines.append(f"| {comp['part']} | {_fmt(comp)} | {comp['verdict']} |")
+                for side in ("first", "second"):
+                    s = comp[side]
+                    lines.append(f"| &nbsp;&nbsp;{s['shift']}: {s['a']} − {s['b']} ({s['class']}) | {_fmt(s)} | "
+                                 f"{s['verdict']} |")
+                continue
+            label = f"{comp['shift']} {comp['class']}: {comp['a']} − {comp['b']}"
+            if comp.get("module"):
+                label = f"+ {comp['module']}: {label}"
+            lines.append(f"| {label} | {_fmt(comp)} | {comp['verdict']} |")
+    return "\n".join(lines) + "\n"

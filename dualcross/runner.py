@@ -1,0 +1,149 @@
+"""Run the DVC pipeline with independent stages in parallel: ``python -m dualcross.runner -j 2``.
+
+``dvc repro`` runs one stage at a time. On 2 cores, two 1-thread trainings at once train more
+steps per hour than one 2-thread training (benchmarks/bench_step.py), and results are
+bit-identical at a fixed thread count (dualcross.runtime), so this runner keeps ``jobs`` stages
+running at once. It does not replace DVC's bookkeeping, it drives it:
+
+1. ``dvc status`` gives the stages that are out of date; with every stage downstream of them
+   (their outputs will change) they are the stages to run, in DVC's own DAG order.
+2. A stage starts when every stage it depends on has finished, as
+   ``dvc --wait-for-lock repro --single-item <stage>``: DVC itself checks the stage, removes its
+   outputs, runs it, caches the outputs and writes its entry of ``dvc.lock``. DVC releases its
+   repository lock while a stage's command runs and takes per-path read/write locks, so
+   independent stages run side by side; ``--wait-for-lock`` makes the short lock-holding parts
+   queue instead of failing. A downstream stage whose inputs came out unchanged is skipped by DVC.
+3. Each stage's output goes to ``.dvc/tmp/runner/<stage>.log``; a failure stops new stages from
+   starting, lets the running ones finish, prints the failed stage's log tail and exits non-zero.
+   Everything finished stays finished: the next run starts from there.
+
+The caching, ``dvc.lock`` and the MLflow records are exactly those of ``dvc repro`` (a second
+run, or a plain ``dvc repro``, finds nothing to do).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+LOG_DIR = Path(".dvc") / "tmp" / "runner"
+
+
+def _dvc(*args: str, capture: bool = True) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "dvc", *args], capture_output=capture, text=True)
+
+
+def pipeline_graph(root: Path) -> tuple[list[str], dict[str, set[str]]]:
+    """(every stage in DVC's topological order, {stage: the stages it depends on})."""
+    from dvc.repo import Repo
+    with Repo(str(root)) as repo:
+        graph = repo.index.graph
+        import networkx as nx
+        order = [s.addressing for s in reversed(list(nx.topological_sort(graph)))]
+        upstream = {s.addressing: {d.addressing for d in graph.successors(s)} for s in graph.nodes}
+    return order, upstream
+
+
+def stale_stages(root: Path) -> set[str]:
+    """Stages DVC reports as changed (deps, outs, params or command)."""
+    from dvc.repo import Repo
+    with Repo(str(root)) as repo:
+        return set(repo.status())
+
+
+def to_run(order: list[str], upstream: dict[str, set[str]], stale: set[str]) -> list[str]:
+    """The stale stages and every stage downstream of one, in topological order."""
+    chosen: set[str] = set()
+    for stage in order:
+        if stage in stale or upstream[stage] & chosen:
+            chosen.add(stage)
+    return [s for s in order if s in chosen]
+
+
+def _log_name(stage: str) -> str:
+    return stage.replace("@", "__").replace("/", "_") + ".log"
+
+
+def run(root: Path, jobs: int, dry: bool = False) -> int:
+    from tqdm import tqdm
+    os.chdir(root)
+    order, upstream = pipeline_graph(root)
+    todo = to_run(order, upstream, stale_stages(root))
+    if not todo:
+        print("runner: data and pipelines are up to date")
+        return 0
+    kinds: dict[str, int] = {}
+    for s in todo:
+        kinds[s.split("@")[0]] = kinds.get(s.split("@")[0], 0) + 1
+    print(f"runner: {len(todo)} stages to check or run, {jobs} at a time: "
+          + ", ".join(f"{n} {k}" for k, n in kinds.items()))
+    if dry:
+        print("\n".join(todo))
+        return 0
+    LOG_DIR.mkdir(parents=True, exist_ok=True)
+    pending = list(todo)
+    running: dict[str, tuple[subprocess.Popen, float, object]] = {}
+    done: set[str] = set()
+    failed: list[str] = []
+    inside = set(todo)
+    env = {**os.environ, "DVC_NO_ANALYTICS": "1", "MLFLOW_DISABLE_TELEMETRY": "true"}
+    bar = tqdm(total=len(todo), desc="runner", unit="stage", dynamic_ncols=True)
+    began = time.perf_counter()
+    while pending or running:
+        if not failed:
+            for stage in list(pending):
+                if len(running) >= jobs:
+                    break
+                if (upstream[stage] & inside) <= done:
+                    log = open(LOG_DIR / _log_name(stage), "w")
+                    proc = subprocess.Popen([sys.executable, "-m", "dvc", "--wait-for-lock", "repro",
+                                             "--single-item", stage], stdout=log, stderr=subprocess.STDOUT, env=env)
+                    running[stage] = (proc, time.perf_counter(), log)
+                    pending.remove(stage)
+        elif not running:
+            break
+        time.sleep(0.5)
+        for stage, (proc, start, log) in list(running.items()):
+            if proc.poll() is None:
+                continue
+            log.close()
+            del running[stage]
+            bar.update(1)
+            took = time.perf_counter() - start
+            text = (LOG_DIR / _log_name(stage)).read_text(errors="replace")
+            ran = f"Running stage '{stage}'" in text
+            if proc.returncode != 0:
+                failed.append(stage)
+                bar.write(f"runner: {stage} FAILED after {took:.0f} s; log: {LOG_DIR / _log_name(stage)}")
+            else:
+                done.add(stage)
+                if ran:
+                    bar.write(f"runner: {stage} done in {took:.0f} s")
+    bar.close()
+    wall = time.perf_counter() - began
+    if failed:
+        for stage in failed:
+            tail = (LOG_DIR / _log_name(stage)).read_text(errors="replace").strip().splitlines()[-25:]
+            print(f"\nrunner: stage {stage} failed; the end of its log:\n  " + "\n  ".join(tail), file=sys.stderr)
+        print(f"runner: {len(failed)} stage(s) failed, {len(done)} finished, {len(pending)} not started "
+              f"({wall:.0f} s); fix the cause and run again: finished stages stay finished", file=sys.stderr)
+        return 1
+    print(f"runner: {len(done)} stages checked or run in {wall:.0f} s ({wall / 60:.1f} min)")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("-j", "--jobs", type=int, default=max(1, os.cpu_count() or 1),
+                    help="stages at once (default: the CPU count, for 1-thread stages)")
+    ap.add_argument("--dry", action="store_true", help="list the stages that would run, run nothing")
+    ap.add_argument("--root", default=".", help="the repository (default: the working directory)")
+    args = ap.parse_args(argv)
+    return run(Path(args.root).resolve(), max(1, args.jobs), args.dry)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

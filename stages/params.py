@@ -1,0 +1,65 @@
+"""Stage `params`: validate params.yaml and write what each stage reads (dualcross.stage_params).
+
+It depends on the whole params.yaml file, so it runs on every change of it, first in the DAG:
+
+* the file is validated strictly (unknown, missing, mistyped or non-finite keys, an unknown
+  profile), the real-data roots are checked, and every problem is printed on its own line,
+  before any stage whose outputs DVC would delete runs; a typo such as ``-S +lamda_T=0.5``
+  fails the experiment instead of recording it;
+* it writes one resolved file per stage kind under ``--out``; each other stage depends on its
+  file, which changes only when a value that stage reads changes.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from dualcross.config import ConfigError, Params, load
+from dualcross.stage_params import write_stage_params
+
+
+def data_problems(params: Params) -> list[str]:
+    """Problems with the real-data roots (none for the synthetic world)."""
+    src = params.source
+    if src.dataset == "synthetic":
+        return []
+    problems = []
+    if src.nuscenes_root:
+        tables = Path(src.nuscenes_root) / src.nuscenes_version
+        if not tables.is_dir():
+            problems.append(f"source.nuscenes_root / source.nuscenes_version: {tables} is not a folder "
+                            f"(expected the nuScenes tables of version {src.nuscenes_version})")
+    if src.lyft_root:
+        tables = Path(src.lyft_root) / src.lyft_json
+        if not tables.is_dir():
+            problems.append(f"source.lyft_root / source.lyft_json: {tables} is not a folder "
+                            f"(expected the Lyft tables)")
+    return problems
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--params", default="params.yaml")
+    ap.add_argument("--out", required=True, help="folder of the per-stage params files")
+    args = ap.parse_args(argv)
+    try:
+        params = load(args.params)
+    except ConfigError as err:
+        print(f"{args.params}: invalid parameters (nothing was run):", file=sys.stderr)
+        for problem in err.problems:
+            print(f"  {problem}", file=sys.stderr)
+        return 1
+    problems = data_problems(params)
+    if problems:
+        print(f"{args.params}: the data it names is not there (nothing was run):", file=sys.stderr)
+        for problem in problems:
+            print(f"  {problem}", file=sys.stderr)
+        return 1
+    written = write_stage_params(params, Path(args.out))
+    print(f"params: {args.params} is valid (profile {params.profile}); {len(written)} stage files in {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
