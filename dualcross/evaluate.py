@@ -208,6 +208,7 @@ def evaluate_run(run_dir, splits_dir, cache_root, out_dir, current, stage: str =
     from pathlib import Path
 
     from dualcross import tracking
+    from dualcross.model.fuse import fuse_batchnorm
     from dualcross.runtime import configure
     from dualcross.train.data import eval_loader, load_manifest, make_dataset, source_focal
     from dualcross.train.run import checkpoint_of, load_network, write_json
@@ -223,7 +224,8 @@ def evaluate_run(run_dir, splits_dir, cache_root, out_dir, current, stage: str =
                if k not in ("profiles", "eval", "tracking", "seeds")}
     with tracking.start_run(experiment=experiment, stage=stage, name=f"{stage}/{info['shift']}/{info['method']}",
                             tags=tags, params={**trained, "seed": seed, "eval": dataclasses.asdict(cfg)}) as run:
-        network = network.to(runtime.device, memory_format=torch.channels_last)
+        # BatchNorm folded into its convolution (dualcross.model.fuse): same outputs to rounding
+        network = fuse_batchnorm(network).to(runtime.device, memory_format=torch.channels_last)
         manifest = load_manifest(splits_dir, info["shift"])
         paint = info["network"] == "input_fusion"
         classes = list(params.labels.classes)

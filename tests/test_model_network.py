@@ -232,3 +232,28 @@ def test_model_config_validation_names_the_keys():
     assert any(p.startswith("model.neck_channels: must be > 0") for p in problems)
     assert any(p.startswith("model.stochastic_depth:") for p in problems)
     assert CFG.validate("model") == []
+
+
+@pytest.mark.parametrize("role", ["student", "lidar_teacher", "input_fusion"])
+def test_batchnorm_fusion_keeps_the_outputs(role):
+    """Evaluation folds every BatchNorm into its convolution: no BatchNorm is left and the
+    eval-mode outputs agree with the unfused network to float rounding."""
+    from dualcross.model.fuse import count_batchnorms, fuse_batchnorm
+    net = build(role)
+    for module in net.modules():                      # non-trivial statistics and affine terms
+        if isinstance(module, torch.nn.BatchNorm2d):
+            module.running_mean.uniform_(-0.5, 0.5)
+            module.running_var.uniform_(0.5, 2.0)
+            module.weight.data.uniform_(0.5, 1.5)
+            module.bias.data.uniform_(-0.2, 0.2)
+    net.eval()
+    fused = fuse_batchnorm(net)
+    assert count_batchnorms(net) > 0 and count_batchnorms(fused) == 0
+    assert net.training is False and any(isinstance(m, torch.nn.BatchNorm2d) for m in net.modules())  # a copy
+    batch = make_batch()
+    if role == "input_fusion":
+        batch.lidar_paint = torch.zeros_like(batch.images)
+    with torch.no_grad():
+        a, b = net(batch), fused(batch)
+    assert torch.allclose(a.logits, b.logits, atol=1e-4, rtol=1e-4)
+    assert torch.allclose(a.bev_feature, b.bev_feature, atol=1e-4, rtol=1e-4)
