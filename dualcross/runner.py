@@ -132,7 +132,25 @@ def run(root: Path, jobs: int, dry: bool = False) -> int:
               f"({wall:.0f} s); fix the cause and run again: finished stages stay finished", file=sys.stderr)
         return 1
     print(f"runner: {len(done)} stages checked or run in {wall:.0f} s ({wall / 60:.1f} min)")
+    print(where_to_look(root))
     return 0
+
+
+def where_to_look(root: Path) -> str:
+    """What a finished run produced and where (printed at the end of a run)."""
+    lines = ["", "Results:"]
+    for path, what in (("reports/tables.md", "the paper's tables, this pipeline's mean ± 95 % interval beside them"),
+                       ("reports/claims.md", "each claim of the paper and its verdict"),
+                       ("reports/results.json", "every number, per seed and aggregated"),
+                       ("metrics/eval", "one metrics file per shift, method and seed (dvc metrics show)"),
+                       ("data/eval", "prediction pictures per run (<run>/pictures/*.png)"),
+                       ("reports/world/contact_sheets", "one picture per domain of the synthetic world")):
+        if (root / path).exists():
+            lines.append(f"  {path:30s} {what}")
+    lines += ["  MLflow: mlflow ui --backend-store-uri sqlite:///$PWD/mlflow.db --host 127.0.0.1 --port 5000 --workers 1",
+              "          then open http://127.0.0.1:5000 (experiment `dualcross`, one run per stage execution)",
+              "  Commit metrics/, plots/, reports/ and dvc.lock with the experiment: `dvc exp show` compares them."]
+    return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -206,3 +206,21 @@ def test_target_supervised_trains_on_the_target_train_split(smoke_world, tmp_pat
     manifest = load_manifest(smoke_world.splits, SHIFT)
     assert {setup.source.cache.samples[i]["scene"] for i in setup.source.ids} == set(manifest["target_train"])
     assert info["trains_on"] == "target" and setup.phases[0].target is None
+
+
+def test_the_run_fingerprint_follows_the_cache_content_not_its_mtimes(smoke_world, tmp_path):
+    """A re-run of depth_gt that writes the same bytes keeps resumable checkpoints resumable."""
+    import os
+    import shutil
+    cache = tmp_path / "cache"
+    shutil.copytree(smoke_world.cache, cache)
+    params = smoke(smoke_world)
+    first, _ = prepare(params, "lss", SHIFT, smoke_world.splits, cache, tmp_path / "a", seed=0)
+    for path in cache.rglob("*"):
+        os.utime(path, (1_000_000_000, 1_000_000_000))            # as a regenerated, identical cache
+    again, _ = prepare(params, "lss", SHIFT, smoke_world.splits, cache, tmp_path / "a", seed=0)
+    assert again.fingerprint == first.fingerprint
+    digest = cache / "nuscenes" / "digest.json"
+    digest.write_text(digest.read_text().replace('"labels.npz": "', '"labels.npz": "0'))   # other content
+    changed, _ = prepare(params, "lss", SHIFT, smoke_world.splits, cache, tmp_path / "a", seed=0)
+    assert changed.fingerprint != first.fingerprint
