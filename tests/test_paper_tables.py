@@ -2,11 +2,12 @@
 
 Structure checks run everywhere; the checks against the LaTeX source (every number is a literal of
 its own table, every row matches one printed row with the same numbers, label, check marks, bold
-and superscripts, no printed row is missing) need ../shared/paper/DualCross.tex and are skipped
-without it.
+and superscripts, no printed row is missing) need the paper's LaTeX source, named by the
+environment variable DUALCROSS_PAPER_TEX, and are skipped without it.
 """
 from __future__ import annotations
 
+import os
 import re
 from collections import Counter
 from pathlib import Path
@@ -21,8 +22,7 @@ from dualcross.report.paper import (
     paper_value,
 )
 
-TEX_CANDIDATES = (REPO_ROOT.parent / "shared" / "paper" / "DualCross.tex",
-                  Path("/work/shared/paper/DualCross.tex"))
+TEX_PATH = os.environ.get("DUALCROSS_PAPER_TEX", "")
 
 # Tables whose rows carry no printed label (rows are identified by check marks only).
 LABELS_NOT_PRINTED = {"ablation_modules"}
@@ -46,10 +46,9 @@ def tables():
 
 @pytest.fixture(scope="module")
 def tex() -> str:
-    for path in TEX_CANDIDATES:
-        if path.is_file():
-            return path.read_text(encoding="utf-8")
-    pytest.skip("paper LaTeX source (../shared/paper/DualCross.tex) not available")
+    if TEX_PATH and Path(TEX_PATH).is_file():
+        return Path(TEX_PATH).read_text(encoding="utf-8")
+    pytest.skip("the paper's LaTeX source is not available (set DUALCROSS_PAPER_TEX to DualCross.tex)")
 
 
 # --------------------------------------------------------------------------------------------
