@@ -7,6 +7,7 @@ from pathlib import Path
 
 from dualcross.config import load
 from dualcross.data.cache import build_cache
+from dualcross.data.devkit import DataError
 from dualcross.data.sources import open_datasets
 
 
@@ -45,4 +46,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    try:
+        raise SystemExit(main())
+    except DataError as err:           # a damaged or missing input: the file's name, not a traceback
+        raise SystemExit(f"depth_gt: error: {err}") from None

@@ -148,3 +148,17 @@ def test_world_and_cache_are_pure_functions_of_the_params(smoke_world, tmp_path)
     for kind in ("nuscenes", "lyft"):
         assert (tmp_path / "cache" / kind / "digest.json").read_text() == \
             (smoke_world.cache / kind / "digest.json").read_text()
+
+
+def test_the_stage_command_prints_the_named_error_without_a_traceback(smoke_world, world_copy, tmp_path):
+    import subprocess
+    import sys
+    path = keyframe_lidar(world_copy)
+    path.write_bytes(b"")
+    done = subprocess.run([sys.executable, "-m", "stages.depth_gt", "--params", str(smoke_world.params),
+                           "--world", str(world_copy), "--splits", str(smoke_world.splits),
+                           "--out", str(tmp_path / "cache")], capture_output=True, text=True)
+    assert done.returncode == 1
+    assert "Traceback" not in done.stderr
+    last = done.stderr.strip().splitlines()[-1]
+    assert last.startswith("depth_gt: error: LiDAR file") and path.name in last and "empty" in last
