@@ -12,7 +12,10 @@ running at once. It does not replace DVC's bookkeeping, it drives it:
    outputs, runs it, caches the outputs and writes its entry of ``dvc.lock``. DVC releases its
    repository lock while a stage's command runs and takes per-path read/write locks, so
    independent stages run side by side; ``--wait-for-lock`` makes the short lock-holding parts
-   queue instead of failing. A downstream stage whose inputs came out unchanged is skipped by DVC.
+   queue instead of failing. When a stage's outputs come out with the hashes they had before (its
+   ``dvc.lock`` entry), a stage downstream that is not out of date itself and whose upstream
+   stages all came out unchanged is not started at all: DVC would only confirm it is up to date
+   (a few seconds of DVC start-up per stage, minutes over a whole matrix).
 3. Each stage's output goes to ``.dvc/tmp/runner/<stage>.log``; a failure stops new stages from
    starting, lets the running ones finish, prints the failed stage's log tail and exits non-zero.
    Everything finished stays finished: the next run starts from there.
@@ -63,6 +66,30 @@ def to_run(order: list[str], upstream: dict[str, set[str]], stale: set[str]) -> 
     return [s for s in order if s in chosen]
 
 
+def lock_outputs(root: Path) -> dict[str, tuple]:
+    """{stage: its outputs' (path, hash) pairs} from dvc.lock ({} before the first run). Read
+    while other DVC processes may write the file: a partial read is retried."""
+    import yaml
+    loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+    path = root / "dvc.lock"
+    for attempt in range(20):
+        try:
+            text = path.read_text() if path.is_file() else ""
+            stages = (yaml.load(text, Loader=loader) or {}).get("stages", {})
+            return {name: tuple(sorted((o["path"], o.get("md5")) for o in entry.get("outs", [])))
+                    for name, entry in stages.items()}
+        except (yaml.YAMLError, AttributeError, KeyError, TypeError):
+            time.sleep(0.2 * (attempt + 1))
+    raise RuntimeError(f"runner: cannot read {path} (it stayed malformed for several seconds)")
+
+
+def needs_start(stage: str, stale: set[str], upstream: dict[str, set[str]], inside: set[str],
+                changed: dict[str, bool]) -> bool:
+    """Whether a stage whose upstream stages have finished must be handed to DVC: it is out of
+    date itself, or one of the stages of this run it depends on came out changed."""
+    return stage in stale or any(changed.get(u, True) for u in upstream[stage] & inside)
+
+
 def _log_name(stage: str) -> str:
     return stage.replace("@", "__").replace("/", "_") + ".log"
 
@@ -71,7 +98,8 @@ def run(root: Path, jobs: int, dry: bool = False) -> int:
     from tqdm import tqdm
     os.chdir(root)
     order, upstream = pipeline_graph(root)
-    todo = to_run(order, upstream, stale_stages(root))
+    stale = stale_stages(root)
+    todo = to_run(order, upstream, stale)
     if not todo:
         print("runner: data and pipelines are up to date")
         return 0
@@ -87,6 +115,9 @@ def run(root: Path, jobs: int, dry: bool = False) -> int:
     pending = list(todo)
     running: dict[str, tuple[subprocess.Popen, float, object]] = {}
     done: set[str] = set()
+    changed: dict[str, bool] = {}                      # finished stage -> outputs changed
+    unstarted = 0
+    before = lock_outputs(root)
     failed: list[str] = []
     inside = set(todo)
     env = {**os.environ, "DVC_NO_ANALYTICS": "1", "MLFLOW_DISABLE_TELEMETRY": "true"}
@@ -98,6 +129,13 @@ def run(root: Path, jobs: int, dry: bool = False) -> int:
                 if len(running) >= jobs:
                     break
                 if (upstream[stage] & inside) <= done:
+                    if not needs_start(stage, stale, upstream, inside, changed):
+                        pending.remove(stage)      # its inputs are what they were: up to date
+                        done.add(stage)
+                        changed[stage] = False
+                        unstarted += 1
+                        bar.update(1)
+                        continue
                     log = open(LOG_DIR / _log_name(stage), "w")
                     proc = subprocess.Popen([sys.executable, "-m", "dvc", "--wait-for-lock", "repro",
                                              "--single-item", stage], stdout=log, stderr=subprocess.STDOUT, env=env)
@@ -120,6 +158,7 @@ def run(root: Path, jobs: int, dry: bool = False) -> int:
                 bar.write(f"runner: {stage} FAILED after {took:.0f} s; log: {LOG_DIR / _log_name(stage)}")
             else:
                 done.add(stage)
+                changed[stage] = lock_outputs(root).get(stage) != before.get(stage)
                 if ran:
                     bar.write(f"runner: {stage} done in {took:.0f} s")
     bar.close()
@@ -131,7 +170,8 @@ def run(root: Path, jobs: int, dry: bool = False) -> int:
         print(f"runner: {len(failed)} stage(s) failed, {len(done)} finished, {len(pending)} not started "
               f"({wall:.0f} s); fix the cause and run again: finished stages stay finished", file=sys.stderr)
         return 1
-    print(f"runner: {len(done)} stages checked or run in {wall:.0f} s ({wall / 60:.1f} min)")
+    print(f"runner: {len(done)} stages checked or run in {wall:.0f} s ({wall / 60:.1f} min)"
+          + (f"; {unstarted} not started: their inputs came out unchanged" if unstarted else ""))
     print(where_to_look(root))
     return 0
 

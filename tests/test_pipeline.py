@@ -111,3 +111,21 @@ def test_a_params_typo_fails_before_any_stage_and_deletes_nothing(pipeline):
     finally:
         (root / "params.yaml").write_text(text)
     _run([sys.executable, "-m", "dvc", "repro", "params"], root, env)
+
+
+def test_a_rerun_whose_output_is_unchanged_starts_nothing_downstream(pipeline):
+    root, env, _ = pipeline
+    script = root / "stages" / "depth_gt.py"
+    text = script.read_text()
+    script.write_text(text + "\n# an edit that changes no output\n")
+    try:
+        log = _run([sys.executable, "-m", "dualcross.runner", "-j", "2"], root, env)
+        assert "runner: depth_gt done" in log                      # it re-ran (its code changed)
+        assert "teacher@" not in log and "evaluate@" not in log     # the same cache: nothing below it starts
+        checked = int(log.split("runner: ", 1)[1].split(" stages to check")[0])
+        assert checked > 1 and f"{checked - 1} not started: their inputs came out unchanged" in log, log[-2000:]
+        status = _run([sys.executable, "-m", "dvc", "status"], root, env)
+        assert "up to date" in status, status
+    finally:
+        script.write_text(text)
+    _run([sys.executable, "-m", "dvc", "repro", "depth_gt"], root, env)

@@ -60,3 +60,29 @@ def test_the_runner_runs_stale_stages_and_everything_downstream():
     assert to_run(order, upstream, {"student@a"}) == ["student@a", "evaluate@a", "report"]
     assert to_run(order, upstream, {"world"}) == [s for s in order if s != "params"]
     assert to_run(order, upstream, set()) == []
+
+
+def test_the_runner_starts_no_stage_whose_inputs_came_out_unchanged():
+    from dualcross.runner import needs_start
+    upstream = {"depth_gt": set(), "teacher@a": {"depth_gt"}, "student@a": {"teacher@a", "depth_gt"},
+                "report": {"student@a"}}
+    inside = set(upstream)
+    stale = {"depth_gt"}
+    assert needs_start("depth_gt", stale, upstream, inside, {})
+    # depth_gt re-ran and its output hash is the same: nothing downstream needs DVC
+    assert not needs_start("teacher@a", stale, upstream, inside, {"depth_gt": False})
+    assert not needs_start("student@a", stale, upstream, inside, {"depth_gt": False, "teacher@a": False})
+    # one changed upstream is enough, and a stage out of date itself always runs
+    assert needs_start("student@a", stale, upstream, inside, {"depth_gt": False, "teacher@a": True})
+    assert needs_start("teacher@a", stale | {"teacher@a"}, upstream, inside, {"depth_gt": False})
+    # an upstream stage not known to have finished unchanged counts as changed
+    assert needs_start("teacher@a", stale, upstream, inside, {})
+
+
+def test_lock_outputs_reads_each_stages_output_hashes(tmp_path):
+    from dualcross.runner import lock_outputs
+    assert lock_outputs(tmp_path) == {}
+    (tmp_path / "dvc.lock").write_text(
+        "schema: '2.0'\nstages:\n  world:\n    cmd: x\n    outs:\n    - path: data/world\n      hash: md5\n"
+        "      md5: abc.dir\n  report:\n    cmd: y\n")
+    assert lock_outputs(tmp_path) == {"world": (("data/world", "abc.dir"),), "report": ()}
