@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import os
 import tempfile
 import time
@@ -48,14 +49,11 @@ def paper_config(device: torch.device, iters: int) -> None:
     from benchmarks.bench_model import SETTINGS, make_batch
     from dualcross.model.factory import build_network
     from dualcross.train.objective import LossWeights, TrainedModel, build_heads, freeze_teacher, objective
-    setting = SETTINGS["paper"]
+    setting = dataclasses.replace(SETTINGS["paper"], classes=3)      # vehicle, road, lane in one model
     torch.manual_seed(0)
-    net = build_network(setting.model, setting.grid, setting.final_dim, 3, "student", cache_geometry=True)
+    net = build_network(setting.model, setting.grid, setting.final_dim, setting.classes, "student", cache_geometry=True)
     net = net.to(device, memory_format=torch.channels_last).eval()
-    one = make_batch(setting, 1)
-    one.bev = one.bev.expand(-1, 3, -1, -1).contiguous()
-    one.bev_valid = one.bev_valid.expand(-1, 3).contiguous()
-    one = one.to(device)
+    one = make_batch(setting, 1).to(device)
     for precision in ("fp32", "bf16"):
         def infer():
             with torch.inference_mode(), torch.autocast(device.type, torch.bfloat16, enabled=precision == "bf16"):
@@ -63,14 +61,11 @@ def paper_config(device: torch.device, iters: int) -> None:
         seconds = timed(infer, device, iters)
         print(f"paper config inference, batch 1, {precision}: {seconds * 1e3:.1f} ms, {1 / seconds:.0f} FPS")
     weights = LossWeights(T=1.0, dp=0.05, D1=0.1, D2=0.01)
-    student = build_network(setting.model, setting.grid, setting.final_dim, 3, "student")
+    student = build_network(setting.model, setting.grid, setting.final_dim, setting.classes, "student")
     model = TrainedModel(student, build_heads(student, setting.model, weights)).to(device, memory_format=torch.channels_last)
-    teacher = freeze_teacher(build_network(setting.model, setting.grid, setting.final_dim, 3, "lidar_teacher")
+    teacher = freeze_teacher(build_network(setting.model, setting.grid, setting.final_dim, setting.classes, "lidar_teacher")
                              .to(device, memory_format=torch.channels_last))
-    source, target = (make_batch(setting, 4), make_batch(setting, 4))
-    for b in (source, target):
-        b.bev = b.bev.expand(-1, 3, -1, -1).contiguous()
-        b.bev_valid = b.bev_valid.expand(-1, 3).contiguous()
+    source, target = make_batch(setting, 4), make_batch(setting, 4)
     target.domain.fill_(1)
     source, target = source.to(device), target.to(device)
     optimizer = torch.optim.Adam(model.parameters(), lr=1e-3)

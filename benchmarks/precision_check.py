@@ -73,8 +73,6 @@ def chain(shift: str, method: str, seed: int, work: Path, params: Path, env: dic
     if method == "lidar_teacher":
         run(py + ["stages.teacher", *common, "--method", "lidar_teacher", "--out", str(work / "teacher" / name)],
             work / f"teacher-{name}.log", env)
-        metrics.parent.mkdir(parents=True, exist_ok=True)
-        metrics.write_text("{}")
         return {}
     run(py + ["stages.student", *common, "--method", method, "--teachers", str(work / "teacher"),
               "--out", str(work / "student" / name)], work / f"student-{name}.log", env)
@@ -103,6 +101,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--work", default=str(REPO / ".precision_check"))
     args = ap.parse_args(argv)
 
+    bf16 = {}
+    for method in args.methods:
+        for seed in args.seeds:
+            path = REPO / "metrics" / "eval" / f"{args.shift}-{method}-{seed}.json"
+            if not path.is_file():
+                raise SystemExit(f"precision_check: {path.relative_to(REPO)} is missing: run `dvc repro` first "
+                                 f"(the bf16 side is the pipeline's own run)")
+            bf16[method, seed] = iou(json.loads(path.read_text()))
+
     work = Path(args.work).resolve()
     work.mkdir(parents=True, exist_ok=True)
     params = fp32_params(work)
@@ -117,15 +124,6 @@ def main(argv: list[str] | None = None) -> int:
         for job, key in jobs.items():
             fp32[key] = iou(job.result())
             print(f"precision_check: {args.shift}-{key[0]}-{key[1]} fp32 done", flush=True)
-
-    bf16 = {}
-    for method in args.methods:
-        for seed in args.seeds:
-            path = REPO / "metrics" / "eval" / f"{args.shift}-{method}-{seed}.json"
-            if not path.is_file():
-                raise SystemExit(f"precision_check: {path.relative_to(REPO)} is missing: the bf16 side is the "
-                                 f"pipeline's own run (`dvc repro`); the fp32 runs are kept in {args.work}")
-            bf16[method, seed] = iou(json.loads(path.read_text()))
 
     print(f"\n{args.shift}: target-val IoU (%), bf16 (the pipeline's run) against fp32 (this run)\n")
     print(f"{'method':<12}{'seed':>5}  " + "  ".join(f"{c + ' bf16/fp32/diff':>24}" for c in CLASSES))
