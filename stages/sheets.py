@@ -13,7 +13,7 @@ from dualcross.data.cache import Cache
 from dualcross.data.sources import open_datasets
 from dualcross.data.splits import SceneInfo, domains_of
 from dualcross.data.worldstats import world_statistics
-from dualcross.viz import bev_picture, contact_sheet, points_on_image, save_rgb
+from dualcross.viz import contact_sheet, points_on_image, save_rgb
 
 
 def domain_name(kind: str, rec: dict) -> str:
@@ -55,8 +55,12 @@ def main(argv: list[str] | None = None) -> int:
                 uvd[:, 1] = (uvd[:, 1] + 0.5) * img.shape[0] / native[1] - 0.5
                 images.append(points_on_image(np.ascontiguousarray(img), uvd))
                 titles.append(cam["channel"])
-            bev = bev_picture(cache.labels(i), list(params.labels.classes), scale=1, cell_m=params.grid.xbound[2])
-            sheet = contact_sheet(images, titles, bev, f"{name}  scene {rec['scene']}  \"{rec['description']}\"  ({rec['location']})")
+            # the classes this sample has labels for (the cache's valid: Lyft has no map layers)
+            described = f"  \"{rec['description']}\"" if rec["description"] else ""
+            sheet = contact_sheet(images, titles, cache.labels(i), list(cache.index["classes"]),
+                                  f"{name}  scene {rec['scene']}{described}  ({rec['location']})",
+                                  cell_m=params.grid.xbound[2], valid=cache.valid[i],
+                                  dataset=cache.index.get("dataset", kind))
             save_rgb(out / "contact_sheets" / f"{name}.png", sheet)
             written.append(name)
     stats = world_statistics(open_datasets(Path(args.world)))
