@@ -1,29 +1,77 @@
-"""Stage `report`: reports/results.json (per-seed and aggregate records), reports/tables.md (the
-paper's tables with our mean ± 95 % interval beside the paper's) and reports/claims.md / .json
-(each claim of the paper, the comparison that tests it and its verdict), from the evaluations of
-the configured shifts, methods and seeds."""
+"""Stage `report`: from the evaluations of the configured shifts, methods and seeds, writes
+
+* <out>/results.json: per-seed and aggregate records (dualcross.report.results);
+* <out>/tables.md: the paper's tables with our mean ± 95 % interval beside the paper's;
+* <out>/claims.md, <out>/claims.json: each claim of the paper, the comparisons that test it, its verdict;
+* <out>/figures/: loss-<shift>.png (training curves from --curves) and iou-<shift>.png (target-val
+  IoU bars with the paper's numbers) per configured shift (dualcross.report.figures);
+* <out>/index.html: the results page, self-contained and offline: header with digests, every
+  table, the claims, the figures and prediction pictures from --pictures (dualcross.report.page);
+* --headline (e.g. metrics/headline.json): target-val IoU % per shift, method and class, the mean
+  over classes and per shift gain_dualcross_vs_lss, for `dvc exp show` (results.py's docstring).
+
+An evaluation whose metrics file is missing is left out: its cells say "not run yet" and how to
+run it. Then prints where everything is.
+"""
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
 
 from dualcross.config import load
-from dualcross.report.results import write_report
+from dualcross.report.results import params_digest, write_report
+
+
+def mlflow_hint(experiment: str) -> str:
+    """The MLflow UI command, with the experiment's URL where dualcross.tracking can give it."""
+    try:
+        from dualcross import tracking
+        command = getattr(tracking, "UI_COMMAND", "mlflow ui --backend-store-uri sqlite:///mlflow.db")
+        url = tracking.ui_url(experiment)
+    except Exception:           # ui_url not there yet, or the store cannot be read
+        return "mlflow ui"
+    return f"{command}, then open {url}"
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__)
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--params", default="params.yaml")
     ap.add_argument("--eval", required=True, help="folder of evaluation metrics (<shift>-<method>-<seed>.json)")
-    ap.add_argument("--out", required=True)
+    ap.add_argument("--out", required=True, help="folder of results.json, tables.md, claims.*, figures/, index.html")
+    ap.add_argument("--headline", default=None, help="where to write the headline metrics JSON "
+                    "(e.g. metrics/headline.json); not written without it")
+    ap.add_argument("--curves", default=None, help="folder of the students' loss CSVs (plots/student); "
+                    "without it the loss figures are skipped")
+    ap.add_argument("--pictures", default=None, help="folder of the evaluation folders "
+                    "(data/eval/<shift>-<method>-<seed>/pictures/); without it the page shows no pictures")
     args = ap.parse_args(argv)
     params = load(args.params)
     files = [Path(args.eval) / f"{s}-{m}-{seed}.json" for s in params.shifts for m in params.methods
              for seed in params.seeds]
-    context = {"shifts": list(params.shifts), "methods": list(params.methods), "seeds": list(params.seeds)}
-    records = write_report(files, Path(args.out), context)
-    print(f"report: {len(records)} records from {len(files)} evaluations -> {args.out}/results.json, "
-          f"tables.md, claims.md")
+    from dualcross.stage_params import stage_params
+    context = {"shifts": list(params.shifts), "methods": list(params.methods), "seeds": list(params.seeds),
+               "profile": params.profile, "dataset": params.source.dataset,
+               "params_digest": params_digest(stage_params(params)["report"])}
+    out = Path(args.out)
+    report = write_report(files, out, context, headline_path=None if args.headline is None else Path(args.headline),
+                          curves=None if args.curves is None else Path(args.curves),
+                          pictures=None if args.pictures is None else Path(args.pictures))
+    found = len(files) - len(report.missing)
+    lines = [f"report: {len(report.records)} records from {found} of {len(files)} evaluations"]
+    if report.missing:
+        names = ", ".join(f.stem for f in report.missing[:3]) + (", ..." if len(report.missing) > 3 else "")
+        lines.append(f"  not run yet: {len(report.missing)} evaluations ({names}); their cells say how to run them")
+    lines += [f"  tables:   {out / 'tables.md'}",
+              f"  page:     {out / 'index.html'}   (open file://{(out / 'index.html').resolve()})",
+              f"  claims:   {out / 'claims.md'}   ({out / 'claims.json'})",
+              f"  figures:  {out / 'figures'}/   ({len(report.figures)} figures"
+              + (f"; {len(report.notes)} skipped, see the page" if report.notes else "") + ")"]
+    if args.headline is not None:
+        lines.append(f"  headline: {args.headline}")
+    lines += [f"  pictures: {Path(args.pictures) if args.pictures else Path('data/eval')}"
+              "/<shift>-<method>-<seed>/pictures/",
+              f"  MLflow:   {mlflow_hint(params.tracking.experiment)}"]
+    print("\n".join(lines))
     return 0
 
 

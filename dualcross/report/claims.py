@@ -101,26 +101,29 @@ def evaluate_claims(lookup: Lookup, context: dict) -> list[dict]:
           for base in BASELINES]
     ran = [c for c in c1 if c["verdict"] != NOT_RUN]
     claims.append({"id": "C1", "statement": "DualCross beats every baseline on the target of each shift",
-                   "paper_table": "Tables 1-3 (d2n-d2r, b2s, n2l)", "comparisons": c1,
+                   "paper_table": "Tables 1-3: day→night, dry→rain, Boston→Singapore, nuScenes→Lyft",
+                   "comparisons": c1,
                    "verdict": combine([c["verdict"] for c in ran]),
                    "note": "baselines without runs (MonoLayout, OFT until implemented) are left out of the verdict"
                    if len(ran) < len(c1) else None})
 
     claims.append(not_run("C2", "Naive LiDAR depth supervision alone (LSS + L_dp, no DA, no teacher) does not "
-                          "help: it is not better than LSS", "Table supp-lidar-supp-other / ablation_modules row 2",
+                          "help: it is not better than LSS",
+                          "appendix table of naive LiDAR supervision under other shifts; Table 4, component "
+                          "ablation, row 2",
                           "the ablation method LSS + L_dp (the ablation tables' issue)"))
 
     steps = (("wide augmentation", "wide_aug", "lss"), ("adversarial DA", "vanilla_da", "wide_aug"),
              ("depth supervision", "depth_supv_da", "vanilla_da"), ("LiDAR teacher", "dualcross", "depth_supv_da"))
     c3 = [{**paired(lookup, "day2night", "vehicle", a, b), "module": name} for name, a, b in steps]
     claims.append({"id": "C3", "statement": "Each module adds (day→night, vehicle): wide augmentation, adversarial "
-                   "DA, depth supervision, LiDAR teacher", "paper_table": "Table 4 (ablation_modules)",
+                   "DA, depth supervision, LiDAR teacher", "paper_table": "Table 4: component ablation, day→night",
                    "comparisons": c3, "verdict": combine([c["verdict"] for c in c3])})
 
     gains = [paired(lookup, shift, "vehicle", "depth_supv_da", "vanilla_da") for shift in ("day2night", "dry2rain")]
     c4 = welch(*gains)
     claims.append({"id": "C4", "statement": "Depth supervision and mid-layer alignment help day→night more than "
-                   "dry→rain (vehicle)", "paper_table": "Table 7 (ablation_different_type)",
+                   "dry→rain (vehicle)", "paper_table": "Table 7: the designs on day→night against dry→rain",
                    "comparisons": [{"part": "depth supervision: (Depth-Supv DA - Vanilla DA) on day→night minus on "
                                     "dry→rain", **c4}],
                    "verdict": c4["verdict"],
@@ -128,13 +131,16 @@ def evaluate_claims(lookup: Lookup, context: dict) -> list[dict]:
                            "final) needs the alignment-place ablation, not run yet"})
 
     claims.append(not_run("C5", "The point-number distribution is the best depth ground truth (against majority, "
-                          "random, softmax)", "Table depth-supervision", "the depth-GT signal ablation rows"))
+                          "random, softmax)", "the depth-supervision table, upper block: depth ground-truth signal",
+                          "the depth-GT signal ablation rows"))
     claims.append(not_run("C6", "Feature supervision from the teacher beats soft labels (distilled logits)",
-                          "Table teacher-supervision", "the teacher-supervision ablation rows"))
-    claims.append(not_run("C7", "Denser LiDAR (more aggregated sweeps) helps the student", "Figure lidar-sweep",
+                          "the depth-supervision table, lower block: LiDAR-Teacher supervision signal",
+                          "the teacher-supervision ablation rows"))
+    claims.append(not_run("C7", "Denser LiDAR (more aggregated sweeps) helps the student",
+                          "the figure of the LiDAR-sweep ablation",
                           "the LiDAR-density runs (1-5 sweeps)"))
     claims.append(not_run("C8", "Progressive DA beats vanilla DA under the mixed shift (Boston→Singapore)",
-                          "Table 6 (ablation_domain_mixed)", "the Progressive DA method"))
+                          "Table 6: mixed domain gap, Boston→Singapore", "the Progressive DA method"))
 
     c9 = [paired(lookup, shift, cls, "vanilla_da", "bn_adapt") for shift in MAIN_SHIFTS for cls in classes_of(shift)]
     claims.append({"id": "C9", "statement": "(this pipeline's) The adversarial gain exceeds the BN-adaptation control: "
@@ -150,43 +156,53 @@ def _fmt(c: dict) -> str:
     if c.get("mean") is None:
         return "not run"
     if c.get("ci95") is None:
-        return f"{c['mean']:+.1f} (n = {c.get('n', '?')}, no interval)"
+        return f"{c['mean']:+.1f}, n = {c['n']}: no interval" if "n" in c else f"{c['mean']:+.1f}: no interval"
     return f"{c['mean']:+.1f} ± {c['ci95']:.1f}"
 
 
-def render_claims(claims: list[dict], context: dict) -> str:
+def comparison_rows(claim: dict) -> list[tuple[str, str, str, int]]:
+    """(label, difference, verdict, indent level) per row of a claim's comparison table: shared by
+    claims.md and the results page."""
+    rows = []
+    for comp in claim["comparisons"]:
+        if "first" in comp:
+            rows.append((comp["part"], _fmt(comp), comp["verdict"], 0))
+            for side in ("first", "second"):
+                s = comp[side]
+                rows.append((f"{s['shift']}: {s['a']} − {s['b']}, {s['class']}", _fmt(s), s["verdict"], 1))
+            continue
+        label = f"{comp['shift']} {comp['class']}: {comp['a']} − {comp['b']}"
+        if comp.get("module"):
+            label = f"+ {comp['module']}: {label}"
+        rows.append((label, _fmt(comp), comp["verdict"], 0))
+    return rows
+
+
+def claims_intro(context: dict) -> str:
     seeds = context.get("seeds", [])
-    lines = ["# The paper's claims, tested", "",
-             f"Each comparison is the mean over seeds ({', '.join(map(str, seeds))}; n = {len(seeds)}) of the "
-             "paired difference in target-val IoU (percentage points) ± the half-width of its 95 % interval "
-             "(Student t). A comparison **holds** when its interval lies above 0, **does not hold** when it lies "
-             "below 0, and is **inconclusive** when it contains 0. A claim holds when all its comparisons hold and "
-             "does not hold when any does not. Verdicts are reported as they come out; nothing was tuned on target "
-             "val.", "",
+    return (f"Each comparison is the mean over seeds ({', '.join(map(str, seeds))}; n = {len(seeds)}) of the "
+            "paired difference in target-val IoU (percentage points) ± the half-width of its 95 % interval "
+            "(Student t). A comparison **holds** when its interval lies above 0, **does not hold** when it lies "
+            "below 0, and is **inconclusive** when it contains 0. A claim holds when all its comparisons hold and "
+            "does not hold when any does not. Verdicts are reported as they come out; nothing was tuned on target "
+            "val.")
+
+
+def render_claims(claims: list[dict], context: dict) -> str:
+    lines = ["# The paper's claims, tested", "", claims_intro(context), "",
              "| claim | statement | verdict |", "|---|---|---|"]
     for c in claims:
         lines.append(f"| {c['id']} | {c['statement']} | **{c['verdict']}** |")
     for c in claims:
         lines += ["", f"## {c['id']}: {c['statement']}", "",
-                  f"Paper: {c['paper_table'] or '— (not in the paper)'}. Verdict: **{c['verdict']}**."]
+                  f"Paper: {c['paper_table'] or '— not in the paper'}. Verdict: **{c['verdict']}**."]
         if c.get("needs"):
             lines += ["", f"Not run: needs {c['needs']}."]
         if c.get("note"):
             lines += ["", f"Note: {c['note']}."]
-        comps = c["comparisons"]
-        if not comps:
+        if not c["comparisons"]:
             continue
-        lines += ["", "| comparison | difference (pp) | verdict |", "|---|---|---|"]
-        for comp in comps:
-            if "first" in comp:
-                lines.append(f"| {comp['part']} | {_fmt(comp)} | {comp['verdict']} |")
-                for side in ("first", "second"):
-                    s = comp[side]
-                    lines.append(f"| &nbsp;&nbsp;{s['shift']}: {s['a']} − {s['b']} ({s['class']}) | {_fmt(s)} | "
-                                 f"{s['verdict']} |")
-                continue
-            label = f"{comp['shift']} {comp['class']}: {comp['a']} − {comp['b']}"
-            if comp.get("module"):
-                label = f"+ {comp['module']}: {label}"
-            lines.append(f"| {label} | {_fmt(comp)} | {comp['verdict']} |")
+        lines += ["", "| comparison | difference, pp | verdict |", "|---|---|---|"]
+        for label, diff, verdict_, indent in comparison_rows(c):
+            lines.append(f"| {'&nbsp;&nbsp;' * indent}{label} | {diff} | {verdict_} |")
     return "\n".join(lines) + "\n"

@@ -1,5 +1,5 @@
-"""The report: our evaluation metrics as flat records, aggregated over seeds, and the paper's
-tables with our numbers beside the paper's.
+"""The report: our evaluation metrics as flat records, aggregated over seeds, the paper's tables
+with our numbers beside the paper's, the headline metrics, the figures and the results page.
 
 ``reports/results.json`` is a list of records with the fields of :data:`RECORD_FIELDS` (later
 tools read it, keep the names): one per seed (``seed`` an int) and one aggregate per group of
@@ -7,16 +7,37 @@ seeds (``seed`` null) whose ``value`` is the mean over the seeds, with ``n`` the
 and ``ci95`` the half-width of the 95 % confidence interval of the mean (Student t with n - 1
 degrees of freedom; null for n = 1), and ``seeds`` the seeds it pools.
 
-``reports/tables.md`` renders each paper table with a column of ours ("this pipeline": mean ±
-ci95 over the seeds) and one of the paper's, per class. A cell of ours without a number says
-why: the method is not implemented, is not in ``methods``, or the shift is not in ``shifts``,
-with the command that would fill it.
+``reports/tables.md`` renders each paper table with columns of ours ("this pipeline": mean ±
+ci95 over the seeds) beside the paper's ("paper"), per class. The tables are built once as a
+:class:`Document` (sections of paragraphs and :class:`Table` s of typed :class:`Cell` s), which
+:func:`render_markdown` writes as tables.md and :mod:`dualcross.report.page` as HTML. A cell of
+ours without a number says why, with the command that would fill it, in one of three wordings:
+
+* ``not implemented: ...``: no such method in ``dualcross.train.methods`` yet;
+* ``not configured: add `x` to `methods` (or `shifts`) in params.yaml, then `dvc repro```;
+* ``not run yet: `dvc repro evaluate@<shift>-<method>-<seed>```: configured, but its metrics file
+  is missing.
+
+A "—" under "paper" means the paper has no such row or prints no number there.
+
+``metrics/headline.json`` (:func:`headline`, the stage's ``--headline``) is the DVC metric, what
+``dvc exp show`` puts in columns to compare experiments, kept to a few dozen values so that its
+columns fit a screen: for each configured shift, each configured method with runs, its
+target-val mean IoU % (over the classes the target labels), the mean over the seeds rounded to
+0.1 (as in tables.md), and per shift ``gain``, DualCross - LSS, from the unrounded
+means (when both ran). Per-class values are in tables.md and results.json::
+
+    {"day2night": {"lss": 26.4, "wide_aug": 28.2, ..., "dualcross": 32.4, "gain": 6.0}, ...}
+
+The classes of a shift are those its target val measures (vehicle only for nuScenes → Lyft).
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from collections import defaultdict
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from dualcross.report.paper import PaperTable, load_paper_tables
@@ -24,13 +45,21 @@ from dualcross.report.paper import PaperTable, load_paper_tables
 RECORD_FIELDS = ("table", "shift", "method", "class", "split", "metric", "value", "seed", "profile", "dataset")
 AGGREGATE_FIELDS = RECORD_FIELDS + ("n", "ci95", "seeds")
 SHIFT_TABLES = ("day2night", "dry2rain", "boston2singapore", "nuscenes2lyft", "lyft2nuscenes")
+SHIFT_NAMES = {
+    "day2night": "Day → Night",
+    "dry2rain": "Dry → Rain",
+    "boston2singapore": "Boston → Singapore",
+    "nuscenes2lyft": "nuScenes → Lyft",
+    "lyft2nuscenes": "Lyft → nuScenes",
+}
+# headings: no parentheses, no LaTeX labels; the paper's table is named after the dash
 TITLES = {
-    "day2night": "Day → Night (paper: Table 1, left)",
-    "dry2rain": "Dry → Rain (paper: Table 1, right)",
-    "boston2singapore": "Boston → Singapore (paper: Table 2)",
-    "nuscenes2lyft": "nuScenes → Lyft, vehicle (paper: Table 3)",
-    "lyft2nuscenes": "Lyft → nuScenes, vehicle (paper: appendix)",
-    "mixed_domain": "Mixed domain gap, Boston → Singapore (paper: Table 6)",
+    "day2night": "Day → Night — paper: Table 1, left",
+    "dry2rain": "Dry → Rain — paper: Table 1, right",
+    "boston2singapore": "Boston → Singapore — paper: Table 2",
+    "nuscenes2lyft": "nuScenes → Lyft, vehicle — paper: Table 3",
+    "lyft2nuscenes": "Lyft → nuScenes, vehicle — paper: appendix",
+    "mixed_domain": "Mixed domain gap, Boston → Singapore — paper: Table 6",
 }
 # paper table id -> {paper row id: our method id}
 TABLE_ROWS = {
@@ -41,12 +70,23 @@ TABLE_ROWS = {
 }
 # rows of ours the paper's shift tables lack
 EXTRA_ROWS = {
-    "bn_adapt": "BN adaptation only (control: target batches, no domain loss)",
-    "target_supervised": "Target-supervised camera student (upper bound)",
-    "lidar_teacher_on_target": "LiDAR teacher with target LiDAR (the paper's oracle)",
+    "bn_adapt": "BN adaptation only — control: target batches, no domain loss",
+    "target_supervised": "Target-supervised camera student — upper bound",
+    "lidar_teacher_on_target": "LiDAR teacher with target LiDAR — the paper's oracle",
+}
+# short names of our methods (legends, the domain-gap tables)
+METHOD_LABELS = {
+    "monolayout": "MonoLayout", "oft": "OFT", "lss": "LSS", "wide_aug": "Wide-range Aug.",
+    "vanilla_da": "Vanilla DA", "depth_supv_da": "Depth-Supv DA", "input_fusion_teacher": "Input-fusion Teacher",
+    "dualcross": "DualCross", "progressive_da": "Progressive DA", "bn_adapt": "BN adaptation only",
+    "target_supervised": "Target-supervised", "lidar_teacher_on_target": "LiDAR teacher on target",
 }
 MIXED_SHIFT = "boston2singapore"
 METRICS = (("iou", "iou"), ("iou_near", "iou_near"), ("iou_mid", "iou_mid"), ("iou_far", "iou_far"))
+
+
+def method_label(method: str) -> str:
+    return METHOD_LABELS.get(method, method)
 
 
 # --------------------------------------------------------------------------------------------
@@ -120,12 +160,14 @@ class Lookup:
     def __init__(self, records: list[dict]) -> None:
         self.per_seed: dict[tuple, dict[int, float]] = defaultdict(dict)
         self.agg: dict[tuple, dict] = {}
+        self.ran: dict[tuple, set[int]] = defaultdict(set)
         for r in records:
             key = (r["shift"], r["method"], r["class"], r["split"], r["metric"])
             if r.get("seed") is None:
                 self.agg[key] = r
             else:
                 self.per_seed[key][r["seed"]] = r["value"]
+                self.ran[(r["shift"], r["method"])].add(r["seed"])
 
     def seeds(self, shift, method, cls, split="target_val", metric="iou") -> dict[int, float]:
         return self.per_seed.get((shift, method, cls, split, metric), {})
@@ -133,10 +175,49 @@ class Lookup:
     def aggregate(self, shift, method, cls, split="target_val", metric="iou") -> dict | None:
         return self.agg.get((shift, method, cls, split, metric))
 
+    def ran_seeds(self, shift, method) -> set[int]:
+        """The seeds with any record of a method on a shift (its metrics file exists)."""
+        return self.ran.get((shift, method), set())
+
 
 # --------------------------------------------------------------------------------------------
-# Tables
+# The table model, shared by tables.md and index.html
 # --------------------------------------------------------------------------------------------
+
+# Cell kinds: "label" (a row's name), "ours" (a number of this pipeline), "paper" (the paper's
+# number), "blank" (no number: "—"), and the three empty cells of ours (module docstring).
+EMPTY_KINDS = ("not_implemented", "not_configured", "not_run")
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One table cell. ``text`` is inline markdown (`code`, **bold**), as in tables.md."""
+
+    text: str
+    kind: str = "label"
+
+
+@dataclass(frozen=True)
+class Table:
+    header: tuple[str, ...]
+    rows: tuple[tuple[Cell, ...], ...]
+
+
+@dataclass(frozen=True)
+class Section:
+    """A heading (``id``: its anchor) with paragraphs (inline markdown) and tables, in order."""
+
+    id: str
+    title: str
+    blocks: tuple[str | Table, ...]
+
+
+@dataclass(frozen=True)
+class Document:
+    title: str
+    intro: tuple[str, ...]
+    sections: tuple[Section, ...] = field(default_factory=tuple)
+
 
 def format_mean(agg: dict | None) -> str | None:
     if agg is None:
@@ -146,109 +227,271 @@ def format_mean(agg: dict | None) -> str | None:
     return f"{agg['value']:.1f} ± {agg['ci95']:.1f}"
 
 
-def why_missing(method: str, shift: str, context: dict) -> str:
-    """Why a cell of ours is empty, with the command that would fill it."""
+def not_run_command(shift: str, method: str, seeds) -> str:
+    return "`dvc repro " + " ".join(f"evaluate@{shift}-{method}-{s}" for s in seeds) + "`"
+
+
+def why_missing(method: str, shift: str, context: dict, lookup: "Lookup | None" = None) -> Cell:
+    """Why a cell of ours is empty, with the command that would fill it (module docstring)."""
     from dualcross.train.methods import METHODS
     if method not in METHODS:
-        return "not implemented"
+        return Cell(f"not implemented: no `{method}` in `dualcross.train.methods` yet", "not_implemented")
     if shift not in context["shifts"]:
-        return f"shift not in `shifts` (`dvc exp run -S 'shifts=[...,{shift}]'`)"
+        return Cell(f"not configured: add `{shift}` to `shifts` in params.yaml, then `dvc repro`", "not_configured")
     if method not in context["methods"]:
-        return f"not in `methods` (`dvc exp run -S 'methods=[...,{method}]'`)"
-    return "no evaluation of it (`dvc repro`)"
+        return Cell(f"not configured: add `{method}` to `methods` in params.yaml, then `dvc repro`",
+                    "not_configured")
+    ran = lookup.ran_seeds(shift, method) if lookup is not None else set()
+    missing = [s for s in context["seeds"] if s not in ran]
+    if not missing:      # it ran, but its metrics have no value for this class
+        return Cell("—", "blank")
+    return Cell(f"not run yet: {not_run_command(shift, method, missing)}", "not_run")
 
 
-def _provenance(lookup: Lookup, records: list[dict], shift: str) -> str:
+def ours_cell(lookup: "Lookup", shift: str, method: str, cls: str, context: dict, split: str = "target_val") -> Cell:
+    """Our mean ± ci95 of a method on a shift and class, or why there is none. A mean over fewer
+    seeds than configured says which are missing and how to run them."""
+    text = format_mean(lookup.aggregate(shift, method, cls, split))
+    if text is None:
+        return why_missing(method, shift, context, lookup)
+    ran = lookup.ran_seeds(shift, method)
+    missing = [s for s in context["seeds"] if s not in ran]
+    if missing:
+        n = len(context["seeds"]) - len(missing)
+        text += f"; n = {n} of {len(context['seeds'])}, not run yet: {not_run_command(shift, method, missing)}"
+    return Cell(text, "ours")
+
+
+def paper_cell(value: float | None) -> Cell:
+    return Cell("—", "blank") if value is None else Cell(f"{value:.1f}", "paper")
+
+
+def _provenance(records: list[dict], shift: str) -> str:
     rs = [r for r in records if r["shift"] == shift and r.get("seed") is not None]
     if not rs:
-        return "no runs of this shift"
+        return "no runs of this shift yet"
     profiles = sorted({(r["profile"], r["dataset"]) for r in rs})
     seeds = sorted({r["seed"] for r in rs})
     where = "; ".join(f"profile `{p}`, dataset `{d}`" for p, d in profiles)
-    return f"{where}; seeds {', '.join(map(str, seeds))} (n = {len(seeds)})"
+    interval = "" if len(seeds) > 1 else ": one seed, so no interval"
+    return f"{where}; seeds {', '.join(map(str, seeds))}, n = {len(seeds)}{interval}"
 
 
-def render_table(table: PaperTable, lookup: Lookup, records: list[dict], shift: str, context: dict,
-                 extra_rows: bool = True) -> str:
+def _row_label(label: str) -> str:
+    # "(ours)" is the paper's name for its own method; here "ours" would read as this pipeline
+    return label.replace(" (ours)", "").replace(" (Ours)", "")
+
+
+def table_section(table: PaperTable, lookup: "Lookup", records: list[dict], shift: str, context: dict,
+                  extra_rows: bool = True) -> Section:
+    """A paper table with this pipeline's columns beside the paper's."""
     cols = [c for c in table.columns if c.metric == "iou"]
-    header = " | ".join(f"{c.label}: this pipeline | {c.label}: paper" for c in cols)
-    lines = [f"### {TITLES.get(table.id, table.id)}", ""]
+    title = TITLES.get(table.id, table.id)
     if shift not in context["shifts"]:
-        lines += [f"Not run: shift `{shift}` is not in `shifts` (`dvc exp run -S 'shifts=[...,{shift}]'` "
-                  f"runs it). The paper's target-val IoU %:", "",
-                  "| method | " + " | ".join(f"{c.label}: paper" for c in cols) + " |", "|---|" + "---|" * len(cols)]
-        for row in table.rows:
-            lines.append(f"| {row.label} | " + " | ".join("—" if row.value(c.id) is None else f"{row.value(c.id):.1f}"
-                                                          for c in cols) + " |")
-        return "\n".join(lines) + "\n"
-    lines += [f"Target-val IoU %. This pipeline: mean ± half-width of the 95 % interval over seeds "
-              f"(Student t); {_provenance(lookup, records, shift)}.", "",
-              f"| method | {header} |", "|---|" + "---|---|" * len(cols)]
+        intro = (f"Not configured: add `{shift}` to `shifts` in params.yaml, then `dvc repro`. "
+                 f"The paper's target-val IoU %:")
+        header = ("method",) + tuple(f"{c.label}: paper" for c in cols)
+        rows = tuple((Cell(_row_label(row.label)),) + tuple(paper_cell(row.value(c.id)) for c in cols)
+                     for row in table.rows)
+        return Section(f"table-{table.id}", title, (intro, Table(header, rows)))
+    intro = ("Target-val IoU %. Under \"this pipeline\": mean ± half-width of the 95 % interval over the seeds "
+             f"(Student t); {_provenance(records, shift)}.")
+    header = ("method",) + tuple(h for c in cols for h in (f"{c.label}: this pipeline", f"{c.label}: paper"))
     mapping = TABLE_ROWS.get(table.id, {})
+    rows = []
     for row in table.rows:
         ours_id = mapping.get(row.method, row.method)
-        cells = []
+        cells = [Cell(_row_label(row.label))]
         for c in cols:
-            mine = format_mean(lookup.aggregate(shift, ours_id, c.cls)) or why_missing(ours_id, shift, context)
-            theirs = row.value(c.id)
-            cells += [mine, "—" if theirs is None else f"{theirs:.1f}"]
-        lines.append(f"| {row.label} | " + " | ".join(cells) + " |")
+            cells += [ours_cell(lookup, shift, ours_id, c.cls, context), paper_cell(row.value(c.id))]
+        rows.append(tuple(cells))
     if extra_rows:
         for method, label in EXTRA_ROWS.items():
-            cells = []
+            cells = [Cell(label)]
             for c in cols:
-                cells += [format_mean(lookup.aggregate(shift, method, c.cls)) or why_missing(method, shift, context),
-                          "—"]
-            lines.append(f"| {label} | " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
+                cells += [ours_cell(lookup, shift, method, c.cls, context), Cell("—", "blank")]
+            rows.append(tuple(cells))
+    return Section(f"table-{table.id}", title, (intro, Table(header, tuple(rows))))
 
 
-def render_gap(lookup: Lookup, shift: str, classes: list[str], methods: list[str]) -> str:
-    """Source val beside target val (the domain gap) of every method run on a shift."""
-    rows = [m for m in methods if any(lookup.aggregate(shift, m, c, "source_val") or lookup.aggregate(shift, m, c)
-                                      for c in classes)]
-    if not rows:
-        return ""
-    header = " | ".join(f"{c}: source val | {c}: target val" for c in classes)
-    lines = ["", f"Domain gap of this pipeline's runs: IoU % on source val and on target val (mean ± 95 % "
-             f"interval half-width).", "", f"| method | {header} |", "|---|" + "---|---|" * len(classes)]
-    for m in rows:
-        cells = []
+def gap_blocks(lookup: "Lookup", shift: str, classes: list[str], context: dict) -> tuple[str | Table, ...]:
+    """Source val beside target val (the domain gap) of every configured method on a shift."""
+    methods = list(context["methods"])
+    if not methods:
+        return ()
+    labels = {c: c.capitalize() for c in classes}
+    header = ("method",) + tuple(h for c in classes for h in (f"{labels[c]}: this pipeline, source val",
+                                                               f"{labels[c]}: this pipeline, target val"))
+    rows = []
+    for m in methods:
+        cells = [Cell(method_label(m))]
         for c in classes:
-            cells += [format_mean(lookup.aggregate(shift, m, c, "source_val")) or "—",
-                      format_mean(lookup.aggregate(shift, m, c)) or "—"]
-        lines.append(f"| {m} | " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
+            cells += [ours_cell(lookup, shift, m, c, context, "source_val"), ours_cell(lookup, shift, m, c, context)]
+        rows.append(tuple(cells))
+    intro = ("Domain gap of this pipeline's runs: IoU % on source val and on target val, mean ± half-width of "
+             "the 95 % interval over the seeds.")
+    return (intro, Table(header, tuple(rows)))
 
 
-def render(records: list[dict], context: dict) -> str:
+INTRO = (
+    "Every number under \"this pipeline\" comes from runs of this pipeline (`reports/results.json`, per "
+    "seed and aggregated); numbers under \"paper\" are transcribed once in `dualcross/report/paper_tables.yaml`. "
+    "The claims these numbers test are in `reports/claims.md`.",
+    "Empty cells of this pipeline say why and what fills them: **not implemented**: no such method in "
+    "`dualcross.train.methods` yet; **not configured**: the method or shift is not in `methods` / `shifts` of "
+    "params.yaml, add it and run `dvc repro`; **not run yet**: configured, but its evaluation's metrics file is "
+    "missing, the cell gives the `dvc repro evaluate@<shift>-<method>-<seed>` command. A \"—\" under \"paper\" "
+    "means the paper has no such row.",
+)
+
+
+def build_tables(records: list[dict], context: dict) -> Document:
+    """The tables of tables.md and index.html (module docstring)."""
     tables = load_paper_tables()
     lookup = Lookup(records)
-    parts = ["# DualCross: this pipeline's numbers beside the paper's", "",
-             "Every number under \"this pipeline\" comes from runs of this pipeline "
-             "(`reports/results.json`, per seed and aggregated); numbers under \"paper\" are transcribed "
-             "once in `dualcross/report/paper_tables.yaml`. \"DualCross (ours)\" is the paper's name for its "
-             "method. The claims these numbers test are in `reports/claims.md`.", ""]
+    sections = []
     for tid in SHIFT_TABLES:
         table = tables[tid]
-        parts.append(render_table(table, lookup, records, tid, context))
-        classes = [c.cls for c in table.columns if c.metric == "iou"]
+        section = table_section(table, lookup, records, tid, context)
         if tid in context["shifts"]:
-            parts.append(render_gap(lookup, tid, classes, context["methods"]))
-    parts.append(render_table(tables["mixed_domain"], lookup, records, MIXED_SHIFT, context, extra_rows=False))
+            classes = [c.cls for c in table.columns if c.metric == "iou"]
+            section = Section(section.id, section.title,
+                              section.blocks + gap_blocks(lookup, tid, classes, context))
+        sections.append(section)
+    sections.append(table_section(tables["mixed_domain"], lookup, records, MIXED_SHIFT, context, extra_rows=False))
+    return Document("DualCross: this pipeline's numbers beside the paper's", INTRO, tuple(sections))
+
+
+def _md_cell(text: str) -> str:
+    return text.replace("|", "\\|")
+
+
+def render_markdown(doc: Document) -> str:
+    parts = [f"# {doc.title}", ""]
+    for p in doc.intro:
+        parts += [p, ""]
+    for section in doc.sections:
+        parts += [f"### {section.title}", ""]
+        for block in section.blocks:
+            if isinstance(block, Table):
+                parts.append("| " + " | ".join(_md_cell(h) for h in block.header) + " |")
+                parts.append("|" + "---|" * len(block.header))
+                for row in block.rows:
+                    parts.append("| " + " | ".join(_md_cell(c.text) for c in row) + " |")
+            else:
+                parts.append(block)
+            parts.append("")
     return "\n".join(parts)
 
 
-def write_report(metric_files: list[Path], out_dir: Path, context: dict) -> list[dict]:
-    """Write results.json, tables.md and the claims (dualcross.report.claims); returns the records.
-    ``context``: {"shifts", "methods", "seeds"} of the params."""
+def render(records: list[dict], context: dict) -> str:
+    """tables.md."""
+    return render_markdown(build_tables(records, context))
+
+
+# --------------------------------------------------------------------------------------------
+# Headline metrics (metrics/headline.json)
+# --------------------------------------------------------------------------------------------
+
+def headline(records: list[dict], context: dict) -> dict:
+    """Target-val mean IoU % per shift and method, and DualCross - LSS (module docstring)."""
+    lookup = Lookup(records)
+    out: dict[str, dict] = {}
+    for shift in context["shifts"]:
+        classes = sorted({r["class"] for r in records if r["shift"] == shift and r["split"] == "target_val"
+                          and r["metric"] == "iou"})
+        entry: dict[str, float] = {}
+        means: dict[str, float] = {}
+        for method in context["methods"]:
+            values = [a["value"] for c in classes if (a := lookup.aggregate(shift, method, c)) is not None]
+            if not values:
+                continue
+            means[method] = sum(values) / len(values)
+            entry[method] = round(means[method], 1)
+        if "dualcross" in means and "lss" in means:
+            entry["gain"] = round(means["dualcross"] - means["lss"], 1)
+        if entry:
+            out[shift] = entry
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Digests (the page's header)
+# --------------------------------------------------------------------------------------------
+
+def params_digest(values: dict) -> str:
+    """sha256 of the resolved params the report reads, serialised as dualcross.stage_params writes
+    them: equal to ``sha256sum data/params/report.json``."""
+    text = json.dumps(values, indent=1, sort_keys=True, allow_nan=False) + "\n"
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def metrics_digest(files: list[Path]) -> str:
+    """sha256 of the ``sha256sum`` listing ("<hex>  <file name>" lines) of the evaluation files
+    that exist, sorted by file name."""
+    present = sorted((Path(f) for f in files if Path(f).is_file()), key=lambda f: f.name)
+    lines = [f"{hashlib.sha256(f.read_bytes()).hexdigest()}  {f.name}\n" for f in present]
+    return hashlib.sha256("".join(lines).encode()).hexdigest()
+
+
+# --------------------------------------------------------------------------------------------
+# Writing everything
+# --------------------------------------------------------------------------------------------
+
+@dataclass
+class Report:
+    """What write_report wrote: the records, the evaluation files it did not find, its outputs."""
+
+    records: list[dict]
+    missing: list[Path]
+    outputs: dict[str, Path]
+    figures: list[Path]
+    notes: list[str]
+
+
+def _write_json(path: Path, value) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(value, indent=1, allow_nan=False) + "\n")
+
+
+def write_report(metric_files: list[Path], out_dir: Path, context: dict, *, headline_path: Path | None = None,
+                 curves: Path | None = None, pictures: Path | None = None) -> Report:
+    """Write results.json, tables.md, the claims (dualcross.report.claims), the figures
+    (dualcross.report.figures) and index.html (dualcross.report.page) under ``out_dir``, and the
+    headline metrics to ``headline_path`` when given.
+
+    ``context``: {"shifts", "methods", "seeds"} of the params, and for the page's header
+    "profile", "dataset" and "params_digest". An evaluation file that does not exist yet is left
+    out (its cells say "not run yet"); ``curves`` is the folder of the students' loss CSVs and
+    ``pictures`` the folder of the evaluation folders (None: those parts of the page say so).
+    """
+    from dualcross.report import figures as figs
     from dualcross.report.claims import evaluate_claims, render_claims
-    per_seed = collect(metric_files)
+    from dualcross.report.page import render_page
+
+    out_dir = Path(out_dir)
+    missing = [Path(f) for f in metric_files if not Path(f).is_file()]
+    per_seed = collect([f for f in metric_files if Path(f).is_file()])
     records = per_seed + aggregate(per_seed)
     out_dir.mkdir(parents=True, exist_ok=True)
+    outputs = {"results": out_dir / "results.json", "tables": out_dir / "tables.md",
+               "claims": out_dir / "claims.md", "claims_json": out_dir / "claims.json",
+               "page": out_dir / "index.html", "figures": out_dir / "figures"}
     (out_dir / "results.json").write_text(json.dumps(records, indent=1, allow_nan=False))
-    (out_dir / "tables.md").write_text(render(records, context))
+    doc = build_tables(records, context)
+    (out_dir / "tables.md").write_text(render_markdown(doc))
     claims = evaluate_claims(Lookup(records), context)
     (out_dir / "claims.json").write_text(json.dumps(claims, indent=1, allow_nan=False))
     (out_dir / "claims.md").write_text(render_claims(claims, context))
-    return records
+    if headline_path is not None:
+        _write_json(Path(headline_path), headline(records, context))
+        outputs["headline"] = Path(headline_path)
+
+    shown = figs.write_figures(records, context, out_dir / "figures", curves)
+    shown_pictures = figs.pick_pictures(context, pictures, out_dir / "figures")
+    ctx = {**context, "metrics_digest": metrics_digest(list(metric_files)),
+           "evaluations": len(metric_files) - len(missing), "evaluations_configured": len(metric_files)}
+    (out_dir / "index.html").write_text(render_page(doc, claims, ctx, shown, shown_pictures))
+    written = [s.path for entries in shown.values() for s in entries if s.path is not None]
+    notes = [s.caption for entries in shown.values() for s in entries if s.path is None]
+    return Report(records, missing, outputs, written, notes)
