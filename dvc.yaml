@@ -94,8 +94,7 @@ stages:
       - data/cache
     outs:
       - reports/world/contact_sheets
-    metrics:
-      - reports/world/world_stats.json:
+      - reports/world/world_stats.json:    # not a DVC metric: 150 columns of world statistics
           cache: false
 
   teacher:
@@ -126,11 +125,8 @@ stages:
       # persist: a killed `dvc repro` resumes from the checkpoint (which carries a fingerprint)
       - data/teacher/${item.shift}-${item.kind}-${item.seed}:
           persist: true
-    plots:
-      - plots/teacher/${item.shift}-${item.kind}-${item.seed}.csv:
+      - plots/teacher/${item.shift}-${item.kind}-${item.seed}.csv:   # the loss curve (report figures)
           cache: false
-          x: step
-          y: loss
 
   student:
     matrix:
@@ -163,11 +159,8 @@ stages:
     outs:
       - data/student/${item.shift}-${item.method}-${item.seed}:
           persist: true
-    plots:
-      - plots/student/${item.shift}-${item.method}-${item.seed}.csv:
+      - plots/student/${item.shift}-${item.method}-${item.seed}.csv:   # the loss curve (report figures)
           cache: false
-          x: step
-          y: loss
 
   evaluate:
     matrix:
@@ -194,20 +187,27 @@ stages:
       - data/splits/${item.shift}.json
       - data/cache
       - data/student/${item.shift}-${item.method}-${item.seed}
+      - dualcross/serving.py
     outs:
       - data/eval/${item.shift}-${item.method}-${item.seed}/pictures
-    metrics:
+      # the whole breakdown (near/mid/far, samples, depth CEE); the DVC metric is the report's
+      # metrics/headline.json, so that `dvc exp show` has a few dozen metric columns, not 3,756
       - metrics/eval/${item.shift}-${item.method}-${item.seed}.json:
           cache: false
 
   report:
-    cmd: python -m stages.report --params params.yaml --eval metrics/eval --out reports
+    cmd: >-
+      python -m stages.report --params params.yaml --eval metrics/eval --out reports
+      --headline metrics/headline.json --curves plots/student --pictures data/eval
     deps:
       - data/params/report.json
       - stages/report.py
       - dualcross/config.py
+      - dualcross/stage_params.py
       - dualcross/report
       - metrics/eval
+      - plots/student
+      - data/eval
     outs:
       - reports/tables.md:
           cache: false
@@ -215,6 +215,20 @@ stages:
           cache: false
       - reports/claims.json:
           cache: false
-    metrics:
-      - reports/results.json:
+      - reports/results.json:         # every number; the DVC metric is the headline below
           cache: false
+      - reports/index.html:           # the results page, self-contained (figures and pictures inline)
+          cache: false
+      - reports/figures:              # loss-<shift>.png, iou-<shift>.png, picture-<run>-<k>.jpg
+          cache: false
+    metrics:
+      # target-val mean IoU % per shift and method (mean over seeds) and DualCross - LSS: the
+      # columns `dvc exp show` compares (dualcross.report.results.headline)
+      - metrics/headline.json:
+          cache: false
+
+# `dvc plots show` / `dvc plots diff`: pictures only (the report's matplotlib figures and a few
+# prediction pictures), so the page renders offline; DVC's own charts load their library from
+# the internet. The per-run loss CSVs stay in plots/ for other tools.
+plots:
+  - reports/figures

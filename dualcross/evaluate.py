@@ -184,8 +184,11 @@ def prediction_pictures(network: LiftSplatNet, dataset, count: int, classes: lis
         record = dataset.cache.samples[dataset.ids[index]]
         titles = [c["channel"].replace("CAM_", "") for c in record["cameras"]]
         cameras = [denormalise(img) for img in sample["images"]]
+        # bev_valid: the classes labelled for this sample (Lyft: vehicles only, no map layers)
         sheet = prediction_sheet(cameras, titles, pred, sample["bev"], list(classes),
-                                 f"{header}  {record['scene']}  {sample['token'][:8]}")
+                                 f"{header}  {record['scene']}  {sample['token'][:8]}",
+                                 valid=sample["bev_valid"], dataset=dataset.cache.index.get("dataset", ""),
+                                 cell_m=dataset.grid.xbound[2])
         path = out_dir / f"{index:04d}_{sample['token'][:12]}.png"
         save_rgb(path, sheet)
         paths.append(path)
@@ -195,6 +198,23 @@ def prediction_pictures(network: LiftSplatNet, dataset, count: int, classes: lis
 # --------------------------------------------------------------------------------------------
 # A run folder -> metrics JSON + pictures (what the ``evaluate`` stage calls)
 # --------------------------------------------------------------------------------------------
+
+def register_model(run, run_dir, current, info: dict, classes: list[str], batch, metrics: dict) -> str | None:
+    """Log the evaluated network (as trained: BatchNorm not folded) as the evaluation run's
+    MLflow model and register it as ``dualcross-<shift>-<method>``, a version per evaluation,
+    with the alias ``seed<k>`` (``models:/<name>/latest`` is the newest version)."""
+    from dualcross.serving import BevSegmenter, example_inputs, inputs_of
+    from dualcross.train.run import load_network
+    network, _, _ = load_network(run_dir, current=current)
+    needs = inputs_of(info["network"])
+    module = BevSegmenter(network.cpu().float(), classes, needs)
+    target = metrics.get("target_val") or {}
+    iou = ", ".join(f"{k} {100 * v:.1f}" for k, v in (target.get("iou") or {}).items() if v is not None)
+    description = (f"{info['method']} on {info['shift']} ({info['source']} -> {info['target']}), seed "
+                   f"{info['seed']}, profile {info['profile']}; target-val IoU % {iou or 'n/a'}")
+    return run.log_model(module, example_inputs(batch, needs), f"dualcross-{info['shift']}-{info['method']}",
+                         aliases=(f"seed{info['seed']}",), description=description)
+
 
 def evaluate_run(run_dir, splits_dir, cache_root, out_dir, current, stage: str = "evaluate",
                  metrics_path=None) -> dict:
@@ -221,9 +241,11 @@ def evaluate_run(run_dir, splits_dir, cache_root, out_dir, current, stage: str =
     tags = tracking.run_tags(stage, info["shift"], info["method"], info["profile"], seed)
     tags.update({"checkpoint": tracking.repo_relative(checkpoint_of(run_dir, info)), **runtime.describe()})
     trained = {k: v for k, v in dataclasses.asdict(params).items()
-               if k not in ("profiles", "eval", "tracking", "seeds")}
+               if k not in (*tracking.NOT_LOGGED, "eval", "tracking")}
+    weights = tracking.loss_weight_params(info.get("weights", {}))
     with tracking.start_run(experiment=experiment, stage=stage, name=f"{stage}/{info['shift']}/{info['method']}",
-                            tags=tags, params={**trained, "seed": seed, "eval": dataclasses.asdict(cfg)}) as run:
+                            tags=tags, params={**trained, "seed": seed, "eval": dataclasses.asdict(cfg),
+                                               **weights}) as run:
         # BatchNorm folded into its convolution (dualcross.model.fuse): same outputs to rounding
         network = fuse_batchnorm(network).to(runtime.device, memory_format=torch.channels_last)
         manifest = load_manifest(splits_dir, info["shift"])
@@ -252,10 +274,12 @@ def evaluate_run(run_dir, splits_dir, cache_root, out_dir, current, stage: str =
         pictures = prediction_pictures(network, target, cfg.pictures, classes, out_dir / "pictures", header,
                                        runtime.autocast)
         write_json(metrics_path, metrics)
-        run.log_metrics({**{k: v for k, v in metrics.items() if k not in ("seed",)}, **speed})
+        # IoU in %, the report's unit (the metrics file keeps fractions)
+        run.log_metrics({**tracking.percent({k: v for k, v in metrics.items() if k not in ("seed",)}), **speed})
         run.log_artifact(metrics_path)
         if pictures:
             run.log_artifact(out_dir / "pictures", "pictures")
+        register_model(run, run_dir, current, info, classes, first, metrics)
     print(f"{info['method']} {info['shift']} seed {seed}: {speed['ms_per_sample']:.1f} ms per sample at batch 1 "
           f"({speed['fps']:.0f} FPS, {runtime.precision}, {speed['threads']} thread(s))")
     return metrics

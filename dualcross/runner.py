@@ -102,6 +102,7 @@ def run(root: Path, jobs: int, dry: bool = False) -> int:
     todo = to_run(order, upstream, stale)
     if not todo:
         print("runner: data and pipelines are up to date")
+        print(where_to_look(root))
         return 0
     kinds: dict[str, int] = {}
     for s in todo:
@@ -177,18 +178,28 @@ def run(root: Path, jobs: int, dry: bool = False) -> int:
 
 
 def where_to_look(root: Path) -> str:
-    """What a finished run produced and where (printed at the end of a run)."""
+    """What a finished run produced and where (printed at the end of a run; the report stage
+    prints the same into its log)."""
     lines = ["", "Results:"]
-    for path, what in (("reports/tables.md", "the paper's tables, this pipeline's mean ± 95 % interval beside them"),
+    for path, what in (("reports/index.html", "the results page: tables, claims, curves, IoU bars, pictures (offline)"),
+                       ("reports/tables.md", "the paper's tables, this pipeline's mean ± 95 % interval beside them"),
                        ("reports/claims.md", "each claim of the paper and its verdict"),
+                       ("reports/figures", "loss curves and IoU bars per shift (dvc plots show)"),
+                       ("metrics/headline.json", "target-val mean IoU per shift and method (dvc exp show)"),
                        ("reports/results.json", "every number, per seed and aggregated"),
-                       ("metrics/eval", "one metrics file per shift, method and seed (dvc metrics show)"),
-                       ("data/eval", "prediction pictures per run (<run>/pictures/*.png)"),
+                       ("data/eval", "prediction pictures per run (<shift>-<method>-<seed>/pictures/*.png)"),
                        ("reports/world/contact_sheets", "one picture per domain of the synthetic world")):
         if (root / path).exists():
             lines.append(f"  {path:30s} {what}")
-    lines += ["  MLflow: mlflow ui --backend-store-uri sqlite:///$PWD/mlflow.db --host 127.0.0.1 --port 5000 --workers 1",
-              "          then open http://127.0.0.1:5000 (experiment `dualcross`, one run per stage execution)",
+    try:
+        from dualcross import tracking
+        from dualcross.config import load
+        url = tracking.ui_url(load(root / "params.yaml").tracking.experiment)
+        command = tracking.UI_COMMAND
+    except Exception:                  # the store cannot be read: the command still works
+        url, command = "http://127.0.0.1:5000", "mlflow ui --backend-store-uri sqlite:///mlflow.db"
+    lines += [f"  MLflow: {command}",
+              f"          then open {url}",
               "  Commit metrics/, plots/, reports/ and dvc.lock with the experiment: `dvc exp show` compares them."]
     return "\n".join(lines)
 

@@ -6,23 +6,31 @@
   ``dvc.yaml`` or ``.git``; a queued / temp experiment's workspace ``<repo>/.dvc/tmp/exps/<tmp>``
   maps back to ``<repo>``, so its runs land in the main store and are not deleted with the temp
   copy (runs logged there were lost with the copy). Artifacts of a sqlite store go to ``mlruns/`` beside its database.
-* **Experiment.** One per project: ``tracking.experiment`` in params.
+* **Experiment.** One per project: ``tracking.experiment`` in params, tagged as a model-training
+  experiment (``mlflow.experimentKind``), so that the MLflow 3 UI opens on its runs list rather
+  than on its GenAI trace page; :func:`ui_url` is the address of that list.
 * **One run per stage execution**, named ``<stage>/<shift>/<method>``, with the params flattened
-  (``train.lr``, ``lambda_T``, ...), the per-step loss parts and learning rate, the final metrics,
-  tags (git SHA + dirty flag, DVC stage, DVC experiment name and baseline revision when set,
-  stage, shift, method, profile, seed) and artifacts (metrics JSON, pictures; the checkpoint as a
-  path tag unless ``tracking.log_checkpoint``).
+  (``train.lr``, ``lambda_T``, ...), what the method is (:func:`method_params`: its description,
+  source and target domain, the effective weight of every loss term and whether it is on), the
+  per-step loss parts and learning rate, the metrics (IoU in %, the report's unit), tags (git SHA
+  + dirty flag, DVC stage, DVC experiment name and baseline revision when set, stage, shift,
+  method, profile, seed) and artifacts (metrics JSON, pictures; the checkpoint as a
+  repo-relative path tag unless ``tracking.log_checkpoint``). An evaluation also logs the
+  network as an MLflow model and registers it (:meth:`Run.log_model`).
 * **Unreachable store:** :func:`start_run` opens the experiment before any training and raises
   :class:`TrackingError` saying what to do. Later failures (a server that goes away mid-run)
   only warn: the losses are in the CSV file either way, and hours of training are never lost.
 * **Resume.** A training run keeps its MLflow run id in a small sidecar file beside its run
-  folder. A training that resumes from a checkpoint reopens that run (status back to RUNNING,
-  tagged ``resumed_from_step``), so one training is one MLflow run with the whole curve; a run
-  left RUNNING by a killed training that is not resumed is marked KILLED.
+  folder (not inside it: the run folder is a DVC output, and a random id would make its hash
+  differ between two identical runs). A training that resumes from a checkpoint reopens that run
+  (status back to RUNNING, tagged ``resumed_from_step``), so one training is one MLflow run with
+  the whole curve; a run left RUNNING by a killed training that is not resumed is marked KILLED.
 * ``DUALCROSS_TRACKING=off`` skips MLflow entirely (the CSV is still written).
 
 The per-step values also go to a CSV file (``step`` first), which the stage declares as a DVC
-plot; a resumed run keeps the rows up to its resume step.
+plot; a resumed run keeps the rows up to its resume step. Nothing else here reaches a DVC
+output, so a change to the MLflow side of this module leaves every output as it was (checked
+by re-running a training and comparing its output hashes before ``dvc commit``).
 """
 from __future__ import annotations
 
@@ -38,6 +46,19 @@ from typing import Any, Mapping
 
 PARAM_VALUE_LIMIT = 6000        # MLflow 3's maximum param value length
 BATCH = 100                     # MLflow's log_batch limit of params / tags per call
+UI_HOST = "http://127.0.0.1:5000"
+UI_COMMAND = "mlflow ui --backend-store-uri sqlite:///mlflow.db --host 127.0.0.1 --port 5000 --workers 1"
+# MLflow 3's experiment kinds: "custom_model_development" is the UI's "Model training" workflow.
+EXPERIMENT_TAGS = {"mlflow.experimentKind": "custom_model_development",
+                   "mlflow.note.content": "DualCross reproduction: one run per teacher / student / "
+                                          "evaluate stage execution (dvc.yaml)."}
+# Git-tracked paths the pipeline itself rewrites while it runs (DVC's lock file and the metrics,
+# curves and reports it versions in git): a run's ``git_dirty`` ignores them, else every run of a
+# `dvc repro` would say dirty from the second stage on.
+PIPELINE_WRITES = ("dvc.lock", "metrics", "plots", "reports")
+# Params sections a run does not log: the DAG's lists, the profiles table, and the global
+# lambda_* (a run logs its method's effective weights instead, :func:`loss_weight_params`).
+NOT_LOGGED = ("profiles", "seeds", "methods", "shifts", "lambda_T", "lambda_dp", "lambda_D1", "lambda_D2")
 
 
 class TrackingError(RuntimeError):
@@ -91,15 +112,45 @@ def flatten(tree: Any, prefix: str = "") -> dict[str, Any]:
 
 
 def git_state(root: Path) -> dict[str, str]:
-    """{"git_sha", "git_dirty"} of the checkout at ``root`` ("unknown" outside git)."""
+    """{"git_sha", "git_dirty", "git_dirty_paths"} of the checkout at ``root`` ("unknown" outside
+    git). Dirty: a tracked file differs from the commit, as ``git status`` sees it, leaving out
+    the files the pipeline itself writes (:data:`PIPELINE_WRITES`); the paths are listed (up to
+    ten) so that a dirty run says why."""
     def git(*args: str) -> str:
         return subprocess.run(["git", *args], cwd=root, capture_output=True, text=True, timeout=20,
-                              check=True).stdout.strip()
+                              check=True).stdout.rstrip()
     try:
-        return {"git_sha": git("rev-parse", "HEAD"),
-                "git_dirty": str(bool(git("status", "--porcelain", "--untracked-files=no"))).lower()}
+        sha = git("rev-parse", "HEAD")
+        status = git("status", "--porcelain", "--untracked-files=no", "--", ".",
+                     *(f":(exclude){path}" for path in PIPELINE_WRITES))
     except (OSError, subprocess.SubprocessError):
-        return {"git_sha": "unknown", "git_dirty": "unknown"}
+        return {"git_sha": "unknown", "git_dirty": "unknown", "git_dirty_paths": ""}
+    paths = [line[3:] for line in status.splitlines() if line.strip()]
+    return {"git_sha": sha, "git_dirty": str(bool(paths)).lower(),
+            "git_dirty_paths": " ".join(paths[:10]) + (f" (+{len(paths) - 10} more)" if len(paths) > 10 else "")}
+
+
+def method_params(method: str, shift: str) -> dict[str, Any]:
+    """What a run's method is, as params the MLflow UI can diff: its description, the shift's
+    source and target domains, and for every loss term its effective weight (``lambda_*`` for a
+    term the method uses, 0 for one it does not) and whether it is on. The weights are those of
+    the method's objective file (data/params/objective/<method>.json) when the stage has it."""
+    from dualcross.data.splits import SHIFTS
+    from dualcross.train.methods import METHODS, TERMS
+    out: dict[str, Any] = {}
+    if shift in SHIFTS:
+        out.update({"shift.source": SHIFTS[shift].source, "shift.target": SHIFTS[shift].target})
+    known = METHODS.get(method)
+    if known is not None:
+        out["method.description"] = known.description
+        out["method.kind"] = known.kind
+        out["method.network"] = known.network
+        out["method.teacher"] = known.teacher or "none"
+        out["method.wide_aug"] = known.wide_aug
+        out["method.trains_on"] = known.trains_on
+        for term in TERMS:
+            out[f"method.uses_L_{term}"] = term in known.terms
+    return out
 
 
 def run_tags(stage: str, shift: str, method: str, profile: str, seed: int) -> dict[str, str]:
@@ -113,7 +164,31 @@ def run_tags(stage: str, shift: str, method: str, profile: str, seed: int) -> di
         if os.environ.get(env):
             tags[tag] = os.environ[env]
     tags["mlflow.source.git.commit"] = tags["git_sha"]
+    description = method_params(method, shift).get("method.description")
+    if description:
+        tags["mlflow.note.content"] = f"{stage} of {method} on {shift}, seed {seed}: {description}"
     return tags
+
+
+def loss_weight_params(weights: Mapping[str, float]) -> dict[str, float]:
+    """{"loss_weight.L_GT": 1.0, "loss_weight.L_T": 0.0, ...}: a method's effective weights."""
+    return {f"loss_weight.L_{term}": float(value) for term, value in sorted(weights.items())}
+
+
+def percent(metrics: Mapping[str, Any]) -> dict[str, Any]:
+    """An evaluation's metrics with every IoU (a key starting with ``iou``) in %, as the report
+    gives them; the other values (depth CEE, sample counts) as they are."""
+    out: dict[str, Any] = {}
+    for key, value in metrics.items():
+        if isinstance(value, Mapping):
+            inner = percent(value)
+            out[key] = ({k: (None if v is None else 100.0 * v) for k, v in inner.items()}
+                        if key.startswith("iou") else inner)
+        elif key.startswith("iou") and isinstance(value, (int, float)) and not isinstance(value, bool):
+            out[key] = 100.0 * value
+        else:
+            out[key] = value
+    return out
 
 
 # --------------------------------------------------------------------------------------------
@@ -168,8 +243,8 @@ class Run:
     """One tracked stage execution. Use as a context manager: the run ends FINISHED, or FAILED
     when the block raises. Logging after the start warns instead of raising."""
 
-    def __init__(self, client, run_id: str | None, csv_path: Path | None, name: str) -> None:
-        self.client, self.run_id, self.name = client, run_id, name
+    def __init__(self, client, run_id: str | None, csv_path: Path | None, name: str, uri: str | None = None) -> None:
+        self.client, self.run_id, self.name, self.uri = client, run_id, name, uri
         self.csv = StepCsv(csv_path) if csv_path is not None else None
         self._warned = False
 
@@ -226,6 +301,48 @@ class Run:
         else:
             self._safely(lambda: self.client.log_artifact(self.run_id, str(path), folder))
 
+    def log_model(self, module, example: Mapping[str, Any], registered_name: str,
+                  aliases: tuple[str, ...] = (), description: str = "") -> str | None:
+        """Log ``module`` (a torch module whose forward takes the tensors of ``example`` by name
+        and returns one tensor) as this run's MLflow model ``model``, with a signature and the
+        input example, and register it as a new version of ``registered_name``; ``aliases``
+        then point at that version (``latest`` needs none: ``models:/<name>/latest`` is
+        MLflow's own, and MLflow reserves it as an alias). Returns the version, or None when
+        tracking is off or the store failed (a warning says so)."""
+        if self.run_id is None:
+            return None
+        result: list[str] = []
+
+        def call() -> None:
+            import numpy as np
+            import torch
+            mlflow = _mlflow()
+            from mlflow.models import ModelSignature
+            from mlflow.types import Schema, TensorSpec
+            inputs = {k: np.asarray(v) for k, v in example.items()}
+            with torch.inference_mode():
+                output = module(**{k: torch.from_numpy(v) for k, v in inputs.items()})
+            signature = ModelSignature(
+                inputs=Schema([TensorSpec(v.dtype, (-1, *v.shape[1:]), k) for k, v in inputs.items()]),
+                outputs=Schema([TensorSpec(np.dtype(np.float32), (-1, *output.shape[1:]), "logits")]))
+            mlflow.set_tracking_uri(self.uri)
+            with mlflow.start_run(run_id=self.run_id):
+                info = mlflow.pytorch.log_model(
+                    module, name="model", signature=signature, input_example=inputs,
+                    registered_model_name=registered_name, await_registration_for=0,
+                    serialization_format="pickle",   # a pickled module: pt2 traces one input tuple
+                    # explicit, so that MLflow does not load the model in a subprocess to infer them
+                    pip_requirements=[f"torch=={torch.__version__.split('+')[0]}", "dualcross"])
+            version = str(info.registered_model_version)
+            for alias in aliases:
+                self.client.set_registered_model_alias(registered_name, alias, version)
+            if description:
+                self.client.update_model_version(registered_name, version, description=description)
+            self.client.set_tag(self.run_id, "registered_model", f"models:/{registered_name}/{version}")
+            result.append(version)
+        self._safely(call)
+        return result[0] if result else None
+
     def finish(self, status: str = "FINISHED") -> None:
         if self.run_id is not None:
             self._safely(lambda: self.client.set_terminated(self.run_id, status))
@@ -261,17 +378,40 @@ def artifact_location(uri: str) -> str | None:
 
 
 def _experiment_id(client, name: str, uri: str) -> str:
+    """The experiment's id, created if needed, with :data:`EXPERIMENT_TAGS` (an experiment made
+    before they existed gets the kind tag, its other tags are left as they are)."""
     experiment = client.get_experiment_by_name(name)
-    if experiment is not None:
-        return experiment.experiment_id
-    location = artifact_location(uri)
-    try:
-        return client.create_experiment(name, artifact_location=location)
-    except Exception:
-        experiment = client.get_experiment_by_name(name)   # created by a concurrent worker
-        if experiment is None:
-            raise
-        return experiment.experiment_id
+    if experiment is None:
+        location = artifact_location(uri)
+        try:
+            return client.create_experiment(name, artifact_location=location, tags=EXPERIMENT_TAGS)
+        except Exception:
+            experiment = client.get_experiment_by_name(name)   # created by a concurrent worker
+            if experiment is None:
+                raise
+    kind = "mlflow.experimentKind"
+    if experiment.tags.get(kind) != EXPERIMENT_TAGS[kind]:
+        client.set_experiment_tag(experiment.experiment_id, kind, EXPERIMENT_TAGS[kind])
+    return experiment.experiment_id
+
+
+def ui_url(experiment: str, uri: str | None = None) -> str:
+    """Where the MLflow UI shows the experiment's runs list: the server itself for an http(s)
+    store, else ``mlflow ui``'s default address (:data:`UI_COMMAND`). ``?workflowType=
+    machine_learning`` opens the runs list directly (MLflow 3 otherwise may open on its GenAI
+    page). Without a store or experiment yet, the experiments list."""
+    uri = uri or tracking_uri()
+    base = uri.rstrip("/") if uri.startswith(("http://", "https://")) else UI_HOST
+    database = _sqlite_path(uri)
+    found = None
+    if database is None or database.is_file():
+        try:
+            found = _mlflow().MlflowClient(tracking_uri=uri).get_experiment_by_name(experiment)
+        except Exception:
+            found = None
+    if found is None:
+        return f"{base}/#/experiments"
+    return f"{base}/#/experiments/{found.experiment_id}?workflowType=machine_learning"
 
 
 @contextlib.contextmanager
@@ -329,7 +469,7 @@ def start_run(*, experiment: str, stage: str, name: str, tags: Mapping[str, str]
     from step ``resume_from`` > 0 with the same ``fingerprint`` continues the run the sidecar
     names (module docstring), and the sidecar is rewritten with the run's id."""
     if os.environ.get("DUALCROSS_TRACKING", "").lower() in ("off", "0", "false"):
-        return Run(None, None, csv_path, name)
+        return Run(None, None, csv_path, name, None)
     explicit = bool(os.environ.get("MLFLOW_TRACKING_URI", "").strip())
     uri = tracking_uri()
     # Fail fast on an unreachable server instead of mlflow's minutes of retries.
@@ -357,9 +497,9 @@ def start_run(*, experiment: str, stage: str, name: str, tags: Mapping[str, str]
     if sidecar is not None:
         Path(sidecar).parent.mkdir(parents=True, exist_ok=True)
         Path(sidecar).write_text(json.dumps({"run_id": run_id, "uri": uri, "fingerprint": fingerprint}) + "\n")
-    tracked = Run(client, run_id, csv_path, name)
-    if fresh and params:
-        tracked.log_params(params)
+    tracked = Run(client, run_id, csv_path, name, uri)
+    if fresh:
+        tracked.log_params({**method_params(tags.get("method", ""), tags.get("shift", "")), **(params or {})})
     elif not fresh:
         tracked.set_tags({**tags, "resumed_from_step": str(resume_from)})
     return tracked

@@ -1,6 +1,7 @@
 """End to end: the smoke profile through DVC, every stage from `params` to `report`, run by the
 parallel runner (two stages at a time) in a temporary copy of the repository, with two seeds; then
-plain `dvc repro` finds nothing to do."""
+plain `dvc repro` finds nothing to do, and a teammate's clone that pulls from a shared DVC remote
+finds nothing to do either."""
 import json
 import os
 import shutil
@@ -84,7 +85,7 @@ def test_mlflow_has_the_runs(pipeline):
     from dualcross.tracking import search_runs
     runs = search_runs("dualcross", uri=env["MLFLOW_TRACKING_URI"])
     students = [r for r in runs if r["tags"].get("method") == "dualcross" and r["tags"].get("dvc_stage", "").startswith("student")]
-    assert students and all("lambda_T" in r["params"] for r in students)
+    assert students and all(r["params"]["loss_weight.L_T"] == "1.0" for r in students)
     evals = [r for r in runs if r["tags"].get("dvc_stage", "").startswith("evaluate")]
     assert evals and any(any(k.startswith("target_val") and "iou" in k for k in r["metrics"]) for r in evals)
 
@@ -129,3 +130,27 @@ def test_a_rerun_whose_output_is_unchanged_starts_nothing_downstream(pipeline):
     finally:
         script.write_text(text)
     _run([sys.executable, "-m", "dvc", "repro", "depth_gt"], root, env)
+
+
+def test_a_teammate_pulls_from_a_shared_remote_and_has_nothing_to_run(pipeline, tmp_path):
+    """`dvc push` to a shared folder remote; a fresh `git clone` + `dvc pull` has every output
+    (world, cache, checkpoints, pictures), `dvc status` is clean and `dvc repro` runs nothing."""
+    root, env, _ = pipeline
+    remote = tmp_path / "shared-remote"
+    _run([sys.executable, "-m", "dvc", "remote", "add", "-d", "shared", str(remote)], root, env)   # in .dvc/config
+    _run([sys.executable, "-m", "dvc", "push"], root, env)
+    for cmd in (["git", "add", "-A"], ["git", "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "results"]):
+        _run(cmd, root, env)
+    clone = tmp_path / "clone"
+    _run(["git", "clone", "-q", str(root), str(clone)], tmp_path, env)
+    mate = {**env, "MLFLOW_TRACKING_URI": f"sqlite:///{clone / 'mlflow.db'}"}
+    _run([sys.executable, "-m", "dvc", "pull"], clone, mate)
+    for path in ("data/world", "data/cache", "data/teacher/day2night-lidar_teacher-0/checkpoint.pt",
+                 "data/student/day2night-dualcross-1/checkpoint.pt", "data/eval/day2night-lss-0/pictures"):
+        assert (clone / path).exists(), path
+    assert (clone / "data/student/day2night-dualcross-1/checkpoint.pt").read_bytes() == \
+        (root / "data/student/day2night-dualcross-1/checkpoint.pt").read_bytes()
+    status = _run([sys.executable, "-m", "dvc", "status"], clone, mate)
+    assert "up to date" in status, status
+    log = _run([sys.executable, "-m", "dvc", "repro"], clone, mate)
+    assert "Running stage" not in log, log[-3000:]

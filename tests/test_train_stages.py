@@ -63,12 +63,39 @@ def test_teacher_student_evaluate_and_oracle_stages(smoke_world, tmp_path, store
     assert {"teacher/day2night/lidar_teacher", "student/day2night/dualcross", "evaluate/day2night/dualcross",
             "evaluate/day2night/lidar_teacher_on_target"} <= set(by_name)
     ev = by_name["evaluate/day2night/dualcross"]
-    assert ev.data.params["lambda_T"] == "1.0" and "target_val.iou.vehicle" in ev.data.metrics
+    assert ev.data.params["loss_weight.L_T"] == "1.0" and ev.data.params["method.uses_L_T"] == "True"
+    assert "lambda_T" not in ev.data.params                           # the method's weights, not the globals
+    assert ev.data.params["shift.source"] == "day" and ev.data.params["shift.target"] == "night"
+    assert ev.data.params["method.description"].startswith("DualCross")
+    vehicle = metrics["target_val"]["iou"]["vehicle"]
+    assert ev.data.metrics["target_val.iou.vehicle"] == pytest.approx(100 * vehicle)   # in %, as the report
+    assert not any(k.startswith("final.") for k in ev.data.metrics)
     assert ev.data.metrics["fps"] > 0                                   # the timing goes to MLflow
     assert ev.data.tags["checkpoint"].endswith("dualcross/checkpoint.pt")
     assert not ev.data.tags["checkpoint"].startswith("/")               # repo-relative
     tr = client.get_metric_history(by_name["student/day2night/dualcross"].info.run_id, "L_T")
     assert [m.step for m in tr] == [1, 2, 3, 4]
+    student_params = by_name["student/day2night/dualcross"].data.params
+    assert student_params["loss_weight.L_dp"] == "0.05" and student_params["method.teacher"] == "lidar_teacher"
+    experiment = client.get_experiment_by_name("dualcross")
+    assert experiment.tags["mlflow.experimentKind"] == "custom_model_development"   # the UI's runs list
+
+    # The evaluated networks are registered models that load and run without the pipeline's classes.
+    from dualcross.tracking import ui_url
+    assert ui_url("dualcross", store).endswith(f"/#/experiments/{experiment.experiment_id}?workflowType=machine_learning")
+    mlflow.set_tracking_uri(store)
+    model = mlflow.pytorch.load_model(f"models:/dualcross-{SHIFT}-dualcross/latest")
+    same = mlflow.pytorch.load_model(f"models:/dualcross-{SHIFT}-dualcross@seed0")
+    example = mlflow.models.Model.load(f"models:/dualcross-{SHIFT}-dualcross/latest").load_input_example()
+    import torch
+    inputs = {k: torch.as_tensor(v) for k, v in example.items()}
+    with torch.inference_mode():
+        logits = model(**inputs)
+    assert tuple(logits.shape[:2]) == (1, 3) and torch.isfinite(logits).all()
+    assert torch.equal(logits, same(**inputs))
+    teacher_model = mlflow.pytorch.load_model(f"models:/dualcross-{SHIFT}-lidar_teacher_on_target/latest")
+    with pytest.raises(ValueError, match="depth_gt"):
+        teacher_model(**{k: v for k, v in inputs.items() if k != "depth_gt"})
 
 
 def test_a_stage_killed_mid_training_resumes_when_rerun(smoke_world, tmp_path, store):

@@ -279,12 +279,14 @@ def execute(params: Params, method_name: str, shift: str, splits_dir: Path, cach
     setup, info = prepare(params, method.name, shift, splits_dir, cache_root, out_dir, teacher_dir, weights,
                           seed=seed)
     start = _resumable_step(setup) if resume else 0
-    flat = {k: v for k, v in dataclasses.asdict(params).items() if k not in ("profiles", "seeds")}
+    # The DAG's lists and the global lambda_* are left out: a method's own weights are its
+    # loss_weight.* params (an lss run logged lambda_T = 1 and looked like it distilled).
+    flat = {k: v for k, v in dataclasses.asdict(params).items() if k not in tracking.NOT_LOGGED}
     tags = tracking.run_tags(stage, shift, method.name, params.profile, seed)
     tags.update({"fingerprint": setup.fingerprint, "checkpoint": tracking.repo_relative(setup.checkpoint),
                  "precision": info["precision"], "threads": str(info["threads"])})
     with tracking.start_run(experiment=params.tracking.experiment, stage=stage, name=f"{stage}/{shift}/{method.name}",
-                            tags=tags, params={**flat, "seed": seed, "method_weights": info["weights"]},
+                            tags=tags, params={**flat, "seed": seed, **tracking.loss_weight_params(info["weights"])},
                             csv_path=out_dir / LOSSES, sidecar=sidecar_path(out_dir), resume_from=start,
                             fingerprint=setup.fingerprint) as run:
         (out_dir / RUN_INFO).unlink(missing_ok=True)       # a finished run is marked only at its end
