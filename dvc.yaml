@@ -28,6 +28,7 @@ stages:
       - dualcross/stage_params.py
       - dualcross/train/methods.py
       - dualcross/data/splits.py
+      - dualcross/paper_settings.py
     params:                        # shown by `dvc exp show`; the file dependency re-runs it on any edit
       - profile
       - seeds

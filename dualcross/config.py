@@ -577,8 +577,18 @@ def load(path: str | Path) -> Params:
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    path = argv[0] if argv else "params.yaml"
+    """Validate a params file; then list every resolved value of its profile that departs from
+    the paper's settings (dualcross.paper_settings), with the documented reason or UNDOCUMENTED.
+    Exit 1 on invalid params, and with ``--strict`` also on an undocumented departure."""
+    import argparse
+
+    from dualcross.paper_settings import departures, format_departures, weights_problems
+
+    ap = argparse.ArgumentParser(prog="python -m dualcross.config", description=main.__doc__)
+    ap.add_argument("params", nargs="?", default="params.yaml")
+    ap.add_argument("--strict", action="store_true", help="exit 1 on an undocumented departure")
+    args = ap.parse_args(sys.argv[1:] if argv is None else argv)
+    path = args.params
     try:
         params = load(path)
     except ConfigError as err:
@@ -586,7 +596,12 @@ def main(argv: list[str] | None = None) -> int:
             print(problem, file=sys.stderr)
         return 1
     print(f"{path}: valid (profile {params.profile})")
-    return 0
+    rows = departures(params)
+    for line in format_departures(rows):
+        print(line)
+    for problem in weights_problems(params):
+        print(f"note: the params stage stops on this: {problem}")
+    return 1 if args.strict and any(row.reason is None for row in rows) else 0
 
 
 if __name__ == "__main__":

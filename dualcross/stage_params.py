@@ -19,6 +19,7 @@ stage kind reads.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 from pathlib import Path
 
@@ -57,6 +58,13 @@ def stage_params(params: Params) -> dict[str, dict]:
         "evaluate": _pick(p, ["eval"]),
         "report": _pick(p, ["profile", "shifts", "methods", "seeds", "source.dataset"]),
     }
+    weights = params.model.encoder_weights
+    if weights not in ("", "random") and Path(weights).is_file():
+        # The trunk's weights file is read by training but is not a DVC dependency of its own:
+        # its hash here makes a new file re-run the trainings (and only when it changes).
+        digest = hashlib.sha256(Path(weights).read_bytes()).hexdigest()
+        for kind in ("teacher", "student"):
+            out[kind]["encoder_weights_sha256"] = digest
     for name, method in METHODS.items():
         if method.kind != "teacher":
             out[f"objective/{name}"] = {"method": name, "weights": method.weights(params)}

@@ -3,9 +3,12 @@
 It depends on the whole params.yaml file, so it runs on every change of it, first in the DAG:
 
 * the file is validated strictly (unknown, missing, mistyped or non-finite keys, an unknown
-  profile), the real-data roots are checked, and every problem is printed on its own line,
-  before any stage whose outputs DVC would delete runs; a typo such as ``-S +lamda_T=0.5``
-  fails the experiment instead of recording it;
+  profile), the real-data roots and the trunk's weights file are checked, and every problem is
+  printed on its own line, before any stage whose outputs DVC would delete runs; a typo such as
+  ``-S +lamda_T=0.5`` fails the experiment instead of recording it;
+* ``model.encoder_weights`` must name an existing file when set; the paper profile needs one
+  (ImageNet weights, which the pipeline never downloads) unless it says ``random``
+  (dualcross.paper_settings.weights_problems);
 * it writes one resolved file per stage kind under ``--out``; each other stage depends on its
   file, which changes only when a value that stage reads changes.
 """
@@ -16,6 +19,7 @@ import sys
 from pathlib import Path
 
 from dualcross.config import ConfigError, Params, load
+from dualcross.paper_settings import weights_problems
 from dualcross.stage_params import write_stage_params
 
 
@@ -53,6 +57,12 @@ def main(argv: list[str] | None = None) -> int:
     problems = data_problems(params)
     if problems:
         print(f"{args.params}: the data it names is not there (nothing was run):", file=sys.stderr)
+        for problem in problems:
+            print(f"  {problem}", file=sys.stderr)
+        return 1
+    problems = weights_problems(params)
+    if problems:
+        print(f"{args.params}: the trunk weights it needs are not there (nothing was run):", file=sys.stderr)
         for problem in problems:
             print(f"  {problem}", file=sys.stderr)
         return 1

@@ -108,7 +108,7 @@ def test_cross_section_checks():
 
 def test_pos_weight_is_one_positive_weight_per_class():
     r = raw()
-    r["profile"] = "paper"                      # its train section does not override pos_weight
+    r["profile"] = "smoke"                      # its train section does not override pos_weight
     r["train"]["pos_weight"] = [2.13, 2.13]
     assert any(p.startswith("train.pos_weight: one weight per class of labels.classes (3:")
                for p in problems(r))
@@ -121,7 +121,7 @@ def test_pos_weight_is_one_positive_weight_per_class():
 def test_non_finite_numbers_are_refused():
     """YAML's .nan and .inf parse as floats; a loss weight or learning rate must be finite."""
     r = yaml.safe_load((REPO / "params.yaml").read_text().replace("lambda_T: 1.0", "lambda_T: .nan"))
-    r["profile"] = "paper"                      # the default profile sets its own lr
+    r["profile"] = "smoke"                      # the default and paper profiles set their own lr
     r["train"]["lr"] = float("inf")
     found = problems(r)
     assert any(p.startswith("lambda_T: expected a finite number") for p in found)

@@ -25,12 +25,14 @@ from dualcross.model.spec import ModelConfig
 
 def load_weights_file(module: nn.Module, path: str, what: str) -> None:
     """Load a state dict saved with ``torch.save(module.state_dict(), path)`` into ``module``
-    (strict); '' leaves the random init. Errors name the file and what it was meant for."""
-    if not path:
+    (strict); '' or 'random' leaves the random init ('random' says so on purpose, which the
+    paper profile requires when it trains without ImageNet weights). Errors name the file and
+    what it was meant for."""
+    if not path or path == "random":
         return
     if not Path(path).is_file():
         raise FileNotFoundError(f"{what} weights file {path!r} does not exist "
-                                f"(set model.encoder_weights to a local state-dict file, or '' for random init)")
+                                f"(set model.encoder_weights to a local state-dict file, or 'random' for random init)")
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:  # pickle, zip and torch errors alike: report the file

@@ -17,8 +17,9 @@ class ModelConfig:
 
     encoder:            camera trunk; "efficientnet_b0" (the paper), "resnet50" (the paper's
                         detection table), "small" (a CPU-profile trunk, see encoders.SmallTrunk)
-    encoder_weights:    path of a local torchvision-format state dict for the trunk ('' = random
-                        init); nothing is ever downloaded
+    encoder_weights:    path of a local torchvision-format state dict for the trunk ('' or
+                        'random' = random init; the paper profile asks for 'random' explicitly);
+                        nothing is ever downloaded
     stochastic_depth:   EfficientNet drop-connect probability in training (the official code
                         inherits 0.2 from efficientnet_pytorch); 0 keeps forward deterministic
     neck_channels:      width of the stride-8 fused feature, the image-side discriminator's input
