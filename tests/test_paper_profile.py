@@ -13,10 +13,21 @@ from stages import params as params_stage
 from tests.conftest import REPO
 
 
+PAPER_BLOCK = REPO / "tests" / "data" / "paper_profile.yaml"
+
+
 def raw(profile: str = "default") -> dict:
+    """params.yaml with the exact paper profile put in (it waits in tests/data until the next full
+    re-run: filling params.yaml's block changes every stored checkpoint, see its comment)."""
     r = yaml.safe_load((REPO / "params.yaml").read_text())
+    r["profiles"]["paper"] = yaml.safe_load(PAPER_BLOCK.read_text())["profiles"]["paper"]
     r["profile"] = profile
     return r
+
+
+def test_params_yaml_keeps_an_empty_paper_block_until_the_full_rerun():
+    block = yaml.safe_load((REPO / "params.yaml").read_text())["profiles"]["paper"]
+    assert all(value == {} for value in block.values()), "see the comment above profiles.paper in params.yaml"
 
 
 def write(tmp_path, r: dict, name: str = "params.yaml"):
@@ -50,7 +61,7 @@ def test_paper_profile_resolves_to_the_papers_values():
 
 
 def test_paper_profile_sets_every_value_explicitly_and_not_the_data():
-    block = yaml.safe_load((REPO / "params.yaml").read_text())["profiles"]["paper"]
+    block = raw("paper")["profiles"]["paper"]
     missing = []
     for key in PAPER:
         try:
