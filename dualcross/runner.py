@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import subprocess
 import sys
 import time
@@ -94,6 +95,77 @@ def _log_name(stage: str) -> str:
     return stage.replace("@", "__").replace("/", "_") + ".log"
 
 
+# --------------------------------------------------------------------------------------------
+# How long a run will take: the durations of earlier stage runs on this machine
+# --------------------------------------------------------------------------------------------
+
+DURATIONS = LOG_DIR / "durations.json"
+STEPS_LINE = re.compile(r": (\d+) steps in (\d+) s \(")
+
+
+def stage_kind(stage: str) -> str:
+    """``student@day2night-dualcross-0`` -> ``student:dualcross`` (shift and seed dropped: a
+    method's stages take about as long on every shift); a stage without a matrix is its own kind."""
+    name, _, item = stage.partition("@")
+    parts = item.split("-")
+    return f"{name}:{'-'.join(parts[1:-1])}" if len(parts) >= 3 else stage
+
+
+def read_durations(log_dir: Path) -> dict[str, float]:
+    """{stage: seconds} of earlier runs: what the runner recorded, and for a training without a
+    record the "N steps in X s" line its log ends with."""
+    import json
+    found: dict[str, float] = {}
+    if log_dir.is_dir():
+        for log in sorted(log_dir.glob("*.log")):
+            match = STEPS_LINE.search(log.read_text(errors="replace"))
+            if match:
+                found[log.stem.replace("__", "@", 1)] = float(match.group(2))
+    recorded = log_dir / DURATIONS.name
+    if recorded.is_file():
+        try:
+            found.update({k: float(v) for k, v in json.loads(recorded.read_text()).items()})
+        except ValueError:
+            pass                                 # a damaged record: the logs still count
+    return found
+
+
+def record_duration(log_dir: Path, stage: str, seconds: float) -> None:
+    import json
+    path = log_dir / DURATIONS.name
+    try:
+        known = json.loads(path.read_text()) if path.is_file() else {}
+    except ValueError:
+        known = {}
+    known[stage] = round(seconds, 1)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(known, indent=0, sort_keys=True))
+    os.replace(tmp, path)
+
+
+def estimate(todo: list[str], jobs: int, durations: dict[str, float]) -> tuple[float | None, int]:
+    """(about how many seconds ``todo`` takes at ``jobs`` stages at once, how many of its stages
+    have a measurement of their own or of their kind). A stage without either counts as the
+    median of all measured stages; with no measurement at all, None."""
+    if not durations:
+        return None, 0
+    by_kind: dict[str, list[float]] = {}
+    for stage, seconds in durations.items():
+        by_kind.setdefault(stage_kind(stage), []).append(seconds)
+    every = sorted(durations.values())
+    fallback = every[len(every) // 2]
+    total, measured = 0.0, 0
+    for stage in todo:
+        kind = sorted(by_kind.get(stage_kind(stage), []))
+        if stage in durations:
+            total, measured = total + durations[stage], measured + 1
+        elif kind:
+            total, measured = total + kind[len(kind) // 2], measured + 1
+        else:
+            total += fallback
+    return total / max(1, jobs), measured
+
+
 def run(root: Path, jobs: int, dry: bool = False) -> int:
     from tqdm import tqdm
     os.chdir(root)
@@ -109,6 +181,13 @@ def run(root: Path, jobs: int, dry: bool = False) -> int:
         kinds[s.split("@")[0]] = kinds.get(s.split("@")[0], 0) + 1
     print(f"runner: {len(todo)} stages to check or run, {jobs} at a time: "
           + ", ".join(f"{n} {k}" for k, n in kinds.items()))
+    seconds, measured = estimate(todo, jobs, read_durations(root / LOG_DIR))
+    if seconds is None:
+        print("runner: no earlier stage timings on this machine yet to estimate the time from")
+    else:
+        print(f"runner: about {seconds / 60:.0f} min at {jobs} at a time, from the durations of earlier "
+              f"runs on this machine ({measured} of {len(todo)} stages measured, by stage or by method; "
+              f"an upper bound when stages come out unchanged and are skipped)")
     if dry:
         print("\n".join(todo))
         return 0
@@ -162,6 +241,7 @@ def run(root: Path, jobs: int, dry: bool = False) -> int:
                 changed[stage] = lock_outputs(root).get(stage) != before.get(stage)
                 if ran:
                     bar.write(f"runner: {stage} done in {took:.0f} s")
+                    record_duration(LOG_DIR, stage, took)
     bar.close()
     wall = time.perf_counter() - began
     if failed:
