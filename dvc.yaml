@@ -218,8 +218,9 @@ stages:
           cache: false
       - reports/results.json:         # every number; the DVC metric is the headline below
           cache: false
-      - reports/index.html:           # the results page, self-contained (figures and pictures inline)
-          cache: false
+      # the results page, self-contained (figures and pictures inline): about 3 MB, so DVC caches
+      # it instead of git (`dvc pull` fetches it; docs/ holds screenshots)
+      - reports/index.html
       - reports/figures:              # loss-<shift>.png, iou-<shift>.png, picture-<run>-<k>.jpg
           cache: false
     metrics:

@@ -54,18 +54,13 @@ def main(argv: list[str] | None = None) -> int:
         for problem in err.problems:
             print(f"  {problem}", file=sys.stderr)
         return 1
-    problems = data_problems(params)
-    if problems:
-        print(f"{args.params}: the data it names is not there (nothing was run):", file=sys.stderr)
-        for problem in problems:
-            print(f"  {problem}", file=sys.stderr)
-        return 1
-    problems = weights_problems(params)
-    if problems:
-        print(f"{args.params}: the trunk weights it needs are not there (nothing was run):", file=sys.stderr)
-        for problem in problems:
-            print(f"  {problem}", file=sys.stderr)
-        return 1
+    for what, problems in (("the data it names", data_problems(params)),
+                           ("the trunk weights it needs", weights_problems(params))):
+        if problems:
+            print(f"{args.params}: {what} is not there (nothing was run):", file=sys.stderr)
+            for problem in problems:
+                print(f"  {problem}", file=sys.stderr)
+            return 1
     written = write_stage_params(params, Path(args.out))
     print(f"params: {args.params} is valid (profile {params.profile}); {len(written)} stage files in {args.out}")
     return 0
