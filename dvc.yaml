@@ -5,6 +5,8 @@
 # Dependencies are exact: the `params` stage validates params.yaml (it runs on any edit, first)
 # and writes, per stage kind, the resolved values that kind reads (data/params/<kind>.json,
 # dualcross/stage_params.py); every stage depends on its file and on the library code it runs.
+# Training and evaluation go through `stages.launch`, which runs the stage in its own process or,
+# when params ask for several devices (train.devices x train.nodes, eval.devices), under torchrun.
 # One compromise: DVC's matrix gives every student the same dependency list, so each depends on
 # both teachers of its shift and seed. A student that does not distil ignores them (they are not
 # in its fingerprint): if only a teacher changes, DVC restarts it, it resumes from its finished
@@ -104,7 +106,7 @@ stages:
       kind: [lidar_teacher, input_fusion]
       seed: ${seeds}
     cmd: >-
-      python -m stages.teacher --params params.yaml --splits data/splits --cache data/cache
+      python -m stages.launch --params params.yaml --section train -- stages.teacher --params params.yaml --splits data/splits --cache data/cache
       --shift ${item.shift} --method ${item.kind} --seed ${item.seed}
       --out data/teacher/${item.shift}-${item.kind}-${item.seed}
       --losses plots/teacher/${item.shift}-${item.kind}-${item.seed}.csv
@@ -112,6 +114,9 @@ stages:
       - data/params/teacher.json
       - stages/teacher.py
       - stages/__init__.py
+      - stages/launch.py
+      - dualcross/distributed.py
+      - dualcross/stage_params.py
       - dualcross/config.py
       - dualcross/geometry.py
       - dualcross/runtime.py
@@ -135,7 +140,7 @@ stages:
       method: ${methods}
       seed: ${seeds}
     cmd: >-
-      python -m stages.student --params params.yaml --splits data/splits --cache data/cache
+      python -m stages.launch --params params.yaml --section train -- stages.student --params params.yaml --splits data/splits --cache data/cache
       --shift ${item.shift} --method ${item.method} --seed ${item.seed}
       --objective data/params/objective/${item.method}.json --teachers data/teacher
       --out data/student/${item.shift}-${item.method}-${item.seed}
@@ -145,6 +150,9 @@ stages:
       - data/params/objective/${item.method}.json
       - stages/student.py
       - stages/__init__.py
+      - stages/launch.py
+      - dualcross/distributed.py
+      - dualcross/stage_params.py
       - dualcross/config.py
       - dualcross/geometry.py
       - dualcross/runtime.py
@@ -169,13 +177,16 @@ stages:
       method: ${methods}
       seed: ${seeds}
     cmd: >-
-      python -m stages.evaluate --params params.yaml --splits data/splits --cache data/cache
+      python -m stages.launch --params params.yaml --section eval -- stages.evaluate --params params.yaml --splits data/splits --cache data/cache
       --model data/student/${item.shift}-${item.method}-${item.seed}
       --out data/eval/${item.shift}-${item.method}-${item.seed}
       --metrics metrics/eval/${item.shift}-${item.method}-${item.seed}.json
     deps:
       - data/params/evaluate.json
       - stages/evaluate.py
+      - stages/launch.py
+      - dualcross/distributed.py
+      - dualcross/stage_params.py
       - dualcross/config.py
       - dualcross/geometry.py
       - dualcross/runtime.py

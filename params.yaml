@@ -127,6 +127,9 @@ train:
                                   # count (the runner trains `cores / threads` runs at once)
   precision: auto                 # fp32 | bf16 | auto (bf16 where the CPU has AMX/AVX512-BF16, or CUDA)
   max_loss_ratio: 100.0           # diverged: the loss above 100x its first logged window
+  devices: 1                      # processes per node (GPUs); > 1 runs the stage with torchrun DDP
+  nodes: 1                        # machines (README "Several GPUs"); the global batch is the batch size above
+  sync_batchnorm: true            # on several processes, BatchNorm statistics of the global batch
 
 eval:
   batch_size: 4
@@ -137,6 +140,7 @@ eval:
   device: auto
   threads: 1
   num_workers: 2
+  devices: 1                      # processes (one node): samples sharded, IoU sums reduced
 
 # The methods to train and evaluate on every shift and seed (dualcross.train.methods). Controls:
 # bn_adapt (target batches through the network, no domain loss) and target_supervised (the camera
@@ -144,8 +148,8 @@ eval:
 # teacher evaluated with target LiDAR. The teachers (lidar_teacher, input_fusion) are trained per seed.
 # Every method weighs L_GT by 1 (the paper's Eq.; the official README used gt_lambda 0.1) and the
 # other terms by the top-level lambda_* when it uses them (0, not computed, when it does not).
-methods: [lss, wide_aug, vanilla_da, depth_supv_da, input_fusion_teacher, dualcross, bn_adapt,
-          target_supervised, lidar_teacher_on_target]
+methods: [lss, lss_dp, wide_aug, vanilla_da, progressive_da, depth_supv_da, input_fusion_teacher, dualcross,
+          bn_adapt, target_supervised, lidar_teacher_on_target]
 
 # Wide-range Aug. (wide_aug and every DA method): random scales relative to the fit scale. The
 # paper does not record its range; this one is log-symmetric (x0.75 .. x1.33) around 1.
@@ -214,16 +218,83 @@ profiles:
             checkpoint_every: 100, num_workers: 0,
             lr_schedule: {name: cosine, warmup_steps: 30, final_ratio: 0.05, step_every: 1, gamma: 1.0}}
     eval: {batch_size: 4, ranges_m: [10.0, 20.0], pictures: 4, fps_iterations: 10, num_workers: 0}
-  # The paper's setting for real nuScenes / Lyft: empty here (the top level) until the next full
-  # re-run of the default pipeline. The exact block, every value with its source, is ready in
-  # tests/data/paper_profile.yaml: every checkpoint stores the whole params tree, every profile
-  # included, so filling this block changes every checkpoint's bytes and re-trains everything.
-  # `python -m dualcross.config params.yaml` lists what a profile departs from the paper's table
-  # (dualcross/paper_settings.py) and why.
+  # The paper's setting for real nuScenes / Lyft, every value with its source (section or file of
+  # the official code). Where paper and code disagree, the paper's text wins and the comment names
+  # the one param that gives the code's choice. `python -m dualcross.config params.yaml` lists what
+  # the chosen profile departs from the paper (dualcross/paper_settings.py) and why. A checkpoint
+  # stores only its stage's values (dualcross/stage_params.py), so editing this block re-trains
+  # nothing of another profile.
   paper:
-    world: {}
-    grid: {}
-    data: {}
-    model: {}
-    train: {}
-    eval: {}
+    lambda_T: 1.0                 # paper Sec. 4 Implementation Details
+    lambda_dp: 0.05               # paper Sec. 4 Implementation Details
+    lambda_D1: 0.1                # paper Sec. 4; D1 on the BEV decoder feature, D2 on the image encoder's
+    lambda_D2: 0.01               # neck: paper Sec. 3.3 and the official code's weights (Sec. 4's text swaps
+                                  # the two places; there is no param for it). L_GT's weight is 1 in every
+                                  # method (paper Sec. 3.4 Eq.; the official README's gt_lambda 0.1 is no param)
+    world: {}                     # the synthetic world is not the paper's: the top level's values
+    split:
+      hold_out_source_val: false  # paper appendix A: the whole source trains (751 day, 685 dry scenes; the
+                                  # 700 official nuScenes train scenes); official code src/utils/splits.py
+    grid:
+      xbound: [-50.0, 50.0, 0.5]  # paper Sec. 4: 100 m x 100 m around the ego, 0.5 m cells
+      ybound: [-50.0, 50.0, 0.5]  # paper Sec. 4
+      zbound: [-10.0, 10.0, 20.0] # official code train.py (one z bin, as LSS)
+      dbound: [4.0, 45.0, 1.0]    # paper Sec. 4: 1 m bins from 4 m to 45 m
+      stride: 8                   # paper Sec. 4: the 8x down-sampled feature map (official code up_scale 4)
+    labels:
+      classes: [vehicle, road, lane]              # paper Sec. 4 (its result tables)
+      road_layers: [road_segment, lane]           # official code src/data.py (drivable_area: the alternative)
+      lane_layers: [road_divider, lane_divider]   # official code src/data.py
+    depth_gt:
+      nsweeps: 3                  # official code train.py (the paper ablates 1-5 sweeps)
+      min_distance: 2.2           # official code src/tools.py (remove_close)
+    data:
+      final_dim: [128, 352]       # paper Sec. 4
+      augment:                    # kinds: paper Sec. 4 (flip, crop, rotation, jitter); ranges: official code
+        resize_lim: [0.9091, 1.0682]   # official README (rand_resize): (0.20, 0.235) of 1600x900 / fit scale 0.22
+        bot_pct_lim: [0.0, 0.22]  # official code src/data.py
+        rot_lim_deg: 5.4          # official code src/data.py
+        flip: true                # paper Sec. 4; official code rand_flip
+        color_jitter: [0.2, 0.2, 0.2, 0.1]   # paper Sec. 4; the values: official code train.py
+        ncams_train: 5            # official code train.py (5 of the 6 cameras, LSS's camera dropout)
+      depth_distribution: count   # paper Sec. 3.2 and appendix B (the official code's `+=` gives `uniform`)
+      fov_match: true             # paper appendix B "Solving Scale Problem" (nuScenes->Lyft; not in the
+                                  # official code); here on every method of both cross-dataset shifts
+    model:
+      encoder: efficientnet_b0    # paper Sec. 4
+      encoder_weights: weights/efficientnet_b0.pth   # paper Sec. 4: ImageNet-pretrained; a local
+                                  # torchvision state dict (the params stage says how to make it);
+                                  # `random`: a random init on purpose
+      stochastic_depth: 0.2       # official code src/models.py (efficientnet_pytorch's drop-connect default)
+      neck_channels: 512          # official code src/models.py (Up2)
+      context_channels: 64        # official code src/models.py (camC)
+      bev_decoder: resnet18       # paper Sec. 4
+      pooling: mean               # paper Sec. 4 (the official code sums: model.pooling: sum)
+      heads: joint                # paper Sec. 3.4 (one map of C classes; the official code trains one model per
+                                  # class: model.heads: per_class)
+      discriminator_hidden: 64    # GAP + 2 FC: paper Sec. 4; the width: official code src/models.py
+    train:
+      teacher_steps: 50000        # paper Sec. 4
+      student_steps: 200000       # paper Sec. 4
+      phase_steps: [100000, 150000]   # paper Sec. 4.2 "Dealing with Mixed Domain Shift"
+      teacher_batch_size: 8       # official README
+      student_batch_size: 4       # official README (4 source + 4 target)
+      lr: 1.0e-3                  # paper Sec. 4 (Adam)
+      weight_decay: 1.0e-7        # paper Sec. 4
+      grad_clip: 5.0              # official code train.py
+      pos_weight: [2.13, 2.13, 2.13]   # official code src/tools.py (LSS's vehicle value, for every class)
+      lr_schedule: {name: constant, warmup_steps: 0}   # official code train.py: no schedule, no warm-up
+      grl: {coefficient: 1.0, schedule: constant}      # official code src/models.py (lambda = 1)
+      alternate: false            # paper Sec. 3.4: one objective a step (the official code alternates a source
+                                  # and a target optimizer step: train.alternate: true)
+      log_every: 10               # official code train.py
+      checkpoint_every: 10000     # official code train.py (val_step)
+      precision: fp32             # official code train.py: no AMP (train.precision: auto for bf16)
+    eval:
+      batch_size: 4               # not stated by the paper; our choice (IoU does not depend on it)
+      ranges_m: [15.0, 30.0]      # official code src/explore.py (square near / mid / far masks)
+      pictures: 6                 # not stated by the paper; our choice
+      fps_iterations: 20          # not stated by the paper; our choice
+      precision: fp32             # official code: no AMP
+    wide_aug:
+      resize_lim: [0.75, 1.33]    # not recorded by the paper or the official code; our guess (the top level's)

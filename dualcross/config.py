@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import sys
 import types
 import typing
@@ -23,6 +24,22 @@ from typing import Any, Literal
 import yaml
 
 from dualcross.model.spec import ModelConfig  # torch-free; the model's own section
+
+
+class Yaml12Loader(yaml.SafeLoader):
+    """PyYAML's safe loader with YAML 1.2's floats: ``1e-3`` is a number (PyYAML's YAML 1.1 needs
+    ``1.0e-3`` and reads ``1e-3`` as a string). DVC parses params.yaml as YAML 1.2, so ``dvc exp
+    run -S train.lr=1e-3`` writes ``1e-3``; this loader reads it as DVC does."""
+
+
+Yaml12Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+                    |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+                    |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+                    |[-+]?\.(?:inf|Inf|INF)
+                    |\.(?:nan|NaN|NAN))$""", re.X),
+    list("-+0123456789."))
 
 
 class ConfigError(ValueError):
@@ -286,11 +303,22 @@ class TrainConfig:
                                     # AVX512-BF16 or on CUDA, else fp32 (dualcross.runtime)
     max_loss_ratio: float           # stop as diverged when the loss exceeds this times its first
                                     # logged window (non-finite values always stop)
+    devices: int                    # processes per node (torchrun --nproc-per-node; dualcross.distributed)
+    nodes: int                      # machines (torchrun --nnodes); devices x nodes share each global batch
+    sync_batchnorm: bool            # BatchNorm statistics over the global batch on several processes
 
     def validate(self, key: str) -> list[str]:
         problems = []
         if self.threads < 1:
             problems.append(f"{key}.threads: must be >= 1, got {self.threads}")
+        for name in ("devices", "nodes"):
+            if getattr(self, name) < 1:
+                problems.append(f"{key}.{name}: must be >= 1, got {getattr(self, name)}")
+        world = self.devices * self.nodes
+        for name in ("teacher_batch_size", "student_batch_size"):
+            if world > 1 and getattr(self, name) % world:
+                problems.append(f"{key}.{name}: {getattr(self, name)} does not split over {key}.devices x "
+                                f"{key}.nodes = {world} processes; use a multiple of {world}")
         if self.max_loss_ratio <= 1:
             problems.append(f"{key}.max_loss_ratio: must be > 1, got {self.max_loss_ratio}")
         for name in ("teacher_steps", "student_steps", "teacher_batch_size", "student_batch_size",
@@ -326,11 +354,14 @@ class EvalConfig:
     device: Literal["auto", "cpu", "cuda"]
     threads: int                    # torch intra-op threads
     num_workers: int                # DataLoader workers
+    devices: int                    # processes (torchrun on one node): samples sharded, sums reduced
 
     def validate(self, key: str) -> list[str]:
         problems = []
         if self.threads < 1:
             problems.append(f"{key}.threads: must be >= 1, got {self.threads}")
+        if self.devices < 1:
+            problems.append(f"{key}.devices: must be >= 1, got {self.devices}")
         if self.batch_size < 1 or self.fps_iterations < 1 or self.pictures < 0 or self.num_workers < 0:
             problems.append(f"{key}: batch_size and fps_iterations must be >= 1, pictures and "
                             f"num_workers >= 0")
@@ -570,7 +601,7 @@ def load(path: str | Path) -> Params:
     if not path.is_file():
         raise ConfigError([f"{path}: no such params file"], str(path))
     try:
-        raw = yaml.safe_load(path.read_text())
+        raw = yaml.load(path.read_text(), Loader=Yaml12Loader)
     except yaml.YAMLError as err:
         raise ConfigError([f"{path}: not valid YAML: {err}"], str(path)) from err
     return resolve(raw, str(path))

@@ -107,9 +107,10 @@ def depth_ce_totals(output: NetOutput, batch: Batch) -> tuple[float, int]:
 
 
 def evaluate_split(network: LiftSplatNet, loader, classes: list[str], grid: GridConfig,
-                   ranges_m: tuple[float, float], autocast=None) -> dict:
+                   ranges_m: tuple[float, float], autocast=None, dist=None) -> dict:
     """IoUs and depth CEE of ``network`` over every batch of ``loader``; ``autocast`` () -> the
-    forward passes' autocast context (None: fp32)."""
+    forward passes' autocast context (None: fp32). With ``dist`` (several processes, each with its
+    shard of the samples) the sums are reduced over the ranks before any ratio is taken."""
     import contextlib
     network.eval()
     totals = IouTotals(list(classes), region_masks(grid, ranges_m))
@@ -127,6 +128,14 @@ def evaluate_split(network: LiftSplatNet, loader, classes: list[str], grid: Grid
                 s, c = depth_ce_totals(output, batch)
                 ce_sum, ce_cells = ce_sum + s, ce_cells + c
             samples += batch.size
+    if dist is not None and dist.active:
+        from dualcross.distributed import all_sum
+        totals.intersection = all_sum(totals.intersection, dist)
+        totals.union = all_sum(totals.union, dist)
+        totals.labelled = all_sum(totals.labelled, dist)
+        ce_sum, ce_cells, samples = all_sum(torch.tensor([ce_sum, ce_cells, samples], dtype=torch.float64),
+                                            dist).tolist()
+        ce_cells, samples = int(ce_cells), int(samples)
     return {"samples": samples, **totals.iou(),
             "depth_cee": ce_sum / ce_cells if ce_cells else None}
 
@@ -223,20 +232,71 @@ def evaluate_run(run_dir, splits_dir, cache_root, out_dir, current, stage: str =
     ``<out>/metrics.json``) and ``<out>/pictures/``, and logs one MLflow run. ``current`` are the
     current params: their ``eval`` and ``tracking`` sections are used, and they fill params keys
     added since the checkpoint was written."""
-    import dataclasses
-    import shutil
     from pathlib import Path
 
-    from dualcross import tracking
-    from dualcross.model.fuse import fuse_batchnorm
+    from dualcross import distributed
     from dualcross.runtime import configure
-    from dualcross.train.data import eval_loader, load_manifest, make_dataset, source_focal
-    from dualcross.train.run import checkpoint_of, load_network, write_json
+    from dualcross.train.run import load_network
     out_dir = Path(out_dir)
     metrics_path = Path(metrics_path) if metrics_path else out_dir / "metrics.json"
     cfg, experiment = current.eval, current.tracking.experiment
-    runtime = configure(cfg.threads, cfg.precision, cfg.device)
-    network, params, info = load_network(run_dir, cache_geometry=True, current=current)
+    dist = distributed.setup(cfg.devices, cfg.device, "eval.devices")
+    try:
+        runtime = configure(cfg.threads, cfg.precision, cfg.device, dist.local_rank if dist.active else None)
+        network, params, info = load_network(run_dir, cache_geometry=True, current=current)
+        if not dist.is_main:
+            _evaluate_shards(network, run_dir, splits_dir, cache_root, params, info, cfg, runtime, dist)
+            return {}
+        metrics = _evaluate_main(network, params, info, run_dir, splits_dir, cache_root, out_dir, current,
+                                 stage, metrics_path, cfg, experiment, runtime, dist)
+    finally:
+        distributed.teardown(dist)
+    return metrics
+
+
+def _splits(manifest: dict, cache_root, params) -> dict:
+    from dualcross.train.data import source_focal
+    return {"target_val": (manifest["target"], manifest["target_val"], 1, source_focal(cache_root, manifest, params)),
+            "source_val": (manifest["source"], manifest["source_val"], 0, None)}
+
+
+def _shard_metrics(network, manifest, cache_root, params, info, cfg, runtime, dist) -> tuple[dict, dict]:
+    """({split: metrics}, {split: its whole dataset}); each rank evaluates its block of samples."""
+    from torch.utils.data import Subset
+
+    from dualcross.train.data import eval_loader, make_dataset
+    paint = info["network"] == "input_fusion"
+    metrics, datasets = {}, {}
+    for name, (domain, scenes, label, focal) in _splits(manifest, cache_root, params).items():
+        if not scenes:
+            metrics[name] = None
+            continue
+        datasets[name] = make_dataset(cache_root, domain, scenes, params, train=False, label=label,
+                                      seed=info["seed"], with_paint=paint, focal=focal)
+        shard = datasets[name] if not dist.active else Subset(datasets[name], list(dist.shard(len(datasets[name]))))
+        loader = eval_loader(shard, cfg.batch_size, cfg.num_workers)
+        metrics[name] = evaluate_split(network, loader, list(params.labels.classes), params.grid, cfg.ranges_m,
+                                       runtime.autocast, dist)
+    return metrics, datasets
+
+
+def _evaluate_shards(network, run_dir, splits_dir, cache_root, params, info, cfg, runtime, dist) -> None:
+    """A rank other than 0: its shards' sums go into rank 0's reduction; it writes nothing."""
+    from dualcross.model.fuse import fuse_batchnorm
+    from dualcross.train.data import load_manifest
+    network = fuse_batchnorm(network).to(runtime.device, memory_format=torch.channels_last)
+    _shard_metrics(network, load_manifest(splits_dir, info["shift"]), cache_root, params, info, cfg, runtime, dist)
+
+
+def _evaluate_main(network, params, info, run_dir, splits_dir, cache_root, out_dir, current, stage,
+                   metrics_path, cfg, experiment, runtime, dist) -> dict:
+    import dataclasses
+    import shutil
+
+    from dualcross import tracking
+    from dualcross.model.fuse import fuse_batchnorm
+    from dualcross.train.data import eval_loader, load_manifest
+    from dualcross.train.run import checkpoint_of, write_json
     seed = info["seed"]
     tags = tracking.run_tags(stage, info["shift"], info["method"], info["profile"], seed)
     tags.update({"checkpoint": tracking.repo_relative(checkpoint_of(run_dir, info)), **runtime.describe()})
@@ -249,23 +309,12 @@ def evaluate_run(run_dir, splits_dir, cache_root, out_dir, current, stage: str =
         # BatchNorm folded into its convolution (dualcross.model.fuse): same outputs to rounding
         network = fuse_batchnorm(network).to(runtime.device, memory_format=torch.channels_last)
         manifest = load_manifest(splits_dir, info["shift"])
-        paint = info["network"] == "input_fusion"
         classes = list(params.labels.classes)
-        splits = {"target_val": (manifest["target"], manifest["target_val"], 1,
-                                 source_focal(cache_root, manifest, params)),
-                  "source_val": (manifest["source"], manifest["source_val"], 0, None)}
         metrics: dict = {"shift": info["shift"], "method": info["method"], "profile": info["profile"],
                          "seed": seed, "dataset": info["dataset"], "classes": classes,
                          "precision": runtime.precision, "params_m": count_parameters(network) / 1e6}
-        datasets = {}
-        for name, (domain, scenes, label, focal) in splits.items():
-            if not scenes:
-                metrics[name] = None
-                continue
-            datasets[name] = make_dataset(cache_root, domain, scenes, params, train=False, label=label,
-                                          seed=seed, with_paint=paint, focal=focal)
-            loader = eval_loader(datasets[name], cfg.batch_size, cfg.num_workers)
-            metrics[name] = evaluate_split(network, loader, classes, params.grid, cfg.ranges_m, runtime.autocast)
+        split_metrics, datasets = _shard_metrics(network, manifest, cache_root, params, info, cfg, runtime, dist)
+        metrics.update(split_metrics)
         target = datasets["target_val"]
         first = next(iter(eval_loader(target, 1)))
         speed = measure_speed(network, first, cfg.fps_iterations, runtime.autocast)

@@ -17,13 +17,21 @@
   and bilinear upsampling's backward use atomic adds and have none: there the mode only warns,
   and CUDA runs are reproducible to float tolerance, not to the bit.
 * **Device.** ``auto`` is CUDA when torch sees a GPU, else the CPU; the loops move the model and
-  every batch (pinned memory, non-blocking copies) to it.
+  every batch (pinned memory, non-blocking copies) to it. A torchrun process uses the GPU of its
+  local rank. A single process on a machine with several GPUs *claims* one (:func:`claim_gpu`: an
+  exclusive lock per GPU, held until the process ends), so that parallel stages (the runner's
+  ``-j N``, ``dvc queue start -j N``) each get their own GPU without a per-worker
+  ``CUDA_VISIBLE_DEVICES``; a stage waits while every GPU is claimed.
 """
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import os
+import tempfile
+import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import torch
 
@@ -36,12 +44,51 @@ def cpu_supports_bf16() -> bool:
         return False
 
 
-def resolve_device(name: str = "auto") -> torch.device:
+_CLAIMS: list = []        # open lock files of this process's claimed GPUs (released at exit)
+
+
+def lock_dir() -> Path:
+    """Where GPU claims live: one folder per user on this machine (DUALCROSS_GPU_LOCKS overrides)."""
+    return Path(os.environ.get("DUALCROSS_GPU_LOCKS") or Path(tempfile.gettempdir()) / f"dualcross-gpus-{os.getuid()}")
+
+
+def claim_gpu(keys: list[str], folder: Path | None = None, wait_s: float = 5.0) -> int:
+    """The index in ``keys`` (one per visible GPU, e.g. its UUID) of a GPU no other process holds,
+    locked until this process ends; waits (printing once) while all are held."""
+    folder = Path(folder or lock_dir())
+    folder.mkdir(parents=True, exist_ok=True)
+    said = False
+    while True:
+        for index, key in enumerate(keys):
+            handle = open(folder / f"{key}.lock", "a+")
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                handle.close()
+                continue
+            _CLAIMS.append(handle)
+            return index
+        if not said:
+            print(f"all {len(keys)} GPUs are claimed by other stages ({folder}); waiting for one", flush=True)
+            said = True
+        time.sleep(wait_s)
+
+
+def resolve_device(name: str = "auto", local_rank: int | None = None) -> torch.device:
+    """The device of ``name`` (auto | cpu | cuda); on CUDA the GPU of ``local_rank`` (torchrun),
+    or one claimed (claim_gpu) when several are visible."""
     if name == "cpu" or (name == "auto" and not torch.cuda.is_available()):
         return torch.device("cpu")
     if not torch.cuda.is_available():
         raise RuntimeError("device 'cuda' was asked for but torch sees no CUDA device")
-    return torch.device("cuda")
+    if local_rank is not None:
+        index = local_rank
+    elif torch.cuda.device_count() > 1:
+        index = claim_gpu([str(torch.cuda.get_device_properties(i).uuid) for i in range(torch.cuda.device_count())])
+    else:
+        index = 0
+    torch.cuda.set_device(index)
+    return torch.device("cuda", index)
 
 
 def resolve_precision(precision: str, device: torch.device) -> str:
@@ -71,12 +118,13 @@ class Runtime:
         return {"device": str(self.device), "precision": self.precision, "threads": str(self.threads)}
 
 
-def configure(threads: int, precision: str, device: str = "auto") -> Runtime:
-    """Set threads and deterministic algorithms for this process; returns its Runtime."""
+def configure(threads: int, precision: str, device: str = "auto", local_rank: int | None = None) -> Runtime:
+    """Set threads and deterministic algorithms for this process; returns its Runtime
+    (``local_rank``: a torchrun process's, which picks its GPU)."""
     import cv2
     torch.set_num_threads(int(threads))
     cv2.setNumThreads(int(threads))              # the data pipeline's resize / warp / colour ops
-    dev = resolve_device(device)
+    dev = resolve_device(device, local_rank)
     os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")      # deterministic cuBLAS
     torch.use_deterministic_algorithms(True, warn_only=dev.type == "cuda")
     torch.backends.cudnn.benchmark = False

@@ -71,6 +71,28 @@ def stage_params(params: Params) -> dict[str, dict]:
     return out
 
 
+def nest(values: dict) -> dict:
+    """A stage file's values as a partial params tree: {'labels.classes': x} -> {'labels': {'classes': x}}."""
+    tree: dict = {}
+    for key, value in values.items():
+        node = tree
+        *parents, leaf = key.split(".")
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[leaf] = value
+    return tree
+
+
+def trained_params(params: Params, kind: str) -> dict:
+    """What a training run of ``kind`` (teacher | student) stores in its checkpoint and hashes into
+    its fingerprint: exactly the values of its stage file (data/params/<kind>.json), as a partial
+    params tree. An edit of any other param (another profile, the DAG's lists, a loss weight the
+    method does not use, tracking) leaves the checkpoint's bytes unchanged."""
+    if kind not in ("teacher", "student"):
+        raise ValueError(f"kind must be 'teacher' or 'student', got {kind!r}")
+    return nest(stage_params(params)[kind])
+
+
 def write_stage_params(params: Params, out: Path) -> list[Path]:
     """Write every file of stage_params under ``out``; returns their paths."""
     written = []

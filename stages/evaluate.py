@@ -25,6 +25,8 @@ def main(argv: list[str] | None = None) -> int:
     params = load(args.params)
     metrics = evaluate_run(Path(args.model), Path(args.splits), Path(args.cache), Path(args.out), params,
                            metrics_path=args.metrics)
+    if not metrics:                     # a rank other than 0 of a sharded evaluation writes nothing
+        return 0
     iou = metrics["target_val"]["iou"] if metrics["target_val"] else {}
     print(f"{metrics['method']} {metrics['shift']}: target-val IoU "
           + ", ".join(f"{k} {'-' if v is None else f'{100 * v:.1f}'}" for k, v in iou.items()))

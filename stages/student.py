@@ -17,6 +17,7 @@ from pathlib import Path
 from dualcross.config import load
 from stages import add_run_arguments
 from dualcross.train.methods import METHODS, get_method
+from dualcross.train.loop import DivergenceError
 from dualcross.train.run import execute, read_objective
 
 STUDENTS = sorted(name for name, m in METHODS.items() if m.kind != "teacher")
@@ -44,9 +45,12 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     params = load(args.params)
     weights = read_objective(Path(args.objective), args.method) if args.objective else None
-    execute(params, args.method, args.shift, Path(args.splits), Path(args.cache), Path(args.out),
-            teacher_folder(args), stage="student", seed=args.seed, resume=not args.no_resume,
-            stop_after=args.stop_after, weights=weights, losses=args.losses, train_metrics=args.train_metrics)
+    try:
+        execute(params, args.method, args.shift, Path(args.splits), Path(args.cache), Path(args.out),
+                teacher_folder(args), stage="student", seed=args.seed, resume=not args.no_resume,
+                stop_after=args.stop_after, weights=weights, losses=args.losses, train_metrics=args.train_metrics)
+    except DivergenceError as err:      # one line, no traceback: the message says what and where
+        raise SystemExit(f"student {args.shift} {args.method} seed {args.seed}: {err}") from None
     if args.losses and get_method(args.method).kind == "evaluate_only":
         # an evaluate-only method trains nothing; its declared curve is empty
         Path(args.losses).parent.mkdir(parents=True, exist_ok=True)

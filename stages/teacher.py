@@ -14,6 +14,7 @@ from pathlib import Path
 from dualcross.config import load
 from stages import add_run_arguments
 from dualcross.train.methods import METHODS
+from dualcross.train.loop import DivergenceError
 from dualcross.train.run import execute
 
 TEACHERS = sorted(name for name, m in METHODS.items() if m.kind == "teacher")
@@ -25,9 +26,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--method", default="lidar_teacher", choices=TEACHERS)
     args = ap.parse_args(argv)
     params = load(args.params)
-    execute(params, args.method, args.shift, Path(args.splits), Path(args.cache), Path(args.out), None,
-            stage="teacher", seed=args.seed, resume=not args.no_resume, stop_after=args.stop_after,
-            losses=args.losses, train_metrics=args.train_metrics)
+    try:
+        execute(params, args.method, args.shift, Path(args.splits), Path(args.cache), Path(args.out), None,
+                stage="teacher", seed=args.seed, resume=not args.no_resume, stop_after=args.stop_after,
+                losses=args.losses, train_metrics=args.train_metrics)
+    except DivergenceError as err:      # one line, no traceback: the message says what and where
+        raise SystemExit(f"teacher {args.shift} {args.method} seed {args.seed}: {err}") from None
     return 0
 
 

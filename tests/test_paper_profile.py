@@ -13,21 +13,21 @@ from stages import params as params_stage
 from tests.conftest import REPO
 
 
-PAPER_BLOCK = REPO / "tests" / "data" / "paper_profile.yaml"
-
-
 def raw(profile: str = "default") -> dict:
-    """params.yaml with the exact paper profile put in (it waits in tests/data until the next full
-    re-run: filling params.yaml's block changes every stored checkpoint, see its comment)."""
+    """params.yaml as a tree, with ``profile`` chosen."""
     r = yaml.safe_load((REPO / "params.yaml").read_text())
-    r["profiles"]["paper"] = yaml.safe_load(PAPER_BLOCK.read_text())["profiles"]["paper"]
     r["profile"] = profile
     return r
 
 
-def test_params_yaml_keeps_an_empty_paper_block_until_the_full_rerun():
-    block = yaml.safe_load((REPO / "params.yaml").read_text())["profiles"]["paper"]
-    assert all(value == {} for value in block.values()), "see the comment above profiles.paper in params.yaml"
+def test_every_value_of_the_paper_block_names_its_source():
+    """Each line of params.yaml's profiles.paper that sets a value carries a comment (the
+    source), or continues a flow mapping whose line does."""
+    text = (REPO / "params.yaml").read_text()
+    block = text[text.index("\n  paper:\n") + 1:].splitlines()[1:]
+    setting = [line for line in block if ":" in line.split("#")[0] and not line.split("#")[0].rstrip().endswith(":")]
+    bare = [line for line in setting if "#" not in line and "{}" not in line]
+    assert setting and not bare, f"values without a source comment: {bare}"
 
 
 def write(tmp_path, r: dict, name: str = "params.yaml"):

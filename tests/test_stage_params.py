@@ -35,7 +35,9 @@ def test_a_profile_override_reaches_only_the_stages_that_read_it():
 
 def test_a_loss_weight_reaches_only_the_methods_that_use_it():
     assert changed(lambda_T=0.5) == {"objective/dualcross", "objective/input_fusion_teacher"}
-    assert changed(lambda_D1=0.2) == {f"objective/{m}" for m in ("vanilla_da", "depth_supv_da", "dualcross",
+    assert changed(lambda_D1=0.2) == {f"objective/{m}" for m in ("vanilla_da", "progressive_da", "depth_supv_da",
+                                                                "dualcross", "input_fusion_teacher")}
+    assert changed(lambda_dp=0.1) == {f"objective/{m}" for m in ("lss_dp", "depth_supv_da", "dualcross",
                                                                 "input_fusion_teacher")}
 
 

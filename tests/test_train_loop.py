@@ -108,9 +108,9 @@ def test_progressive_phases_switch_the_target_and_keep_the_optimizer(smoke_world
     streams = []
     real_stream = loop_module.stream
 
-    def recording_stream(dataset, batch_size, seed, start, num_workers, device=None):
+    def recording_stream(dataset, batch_size, seed, start, num_workers, device=None, block=None):
         streams.append((dataset.opts.domain, sorted({dataset.cache.samples[i]["scene"] for i in dataset.ids}), start))
-        return real_stream(dataset, batch_size, seed, start, num_workers, device)
+        return real_stream(dataset, batch_size, seed, start, num_workers, device, block)
     monkeypatch.setattr(loop_module, "stream", recording_stream)
     params = smoke(smoke_world, phase_steps=[2, 3], checkpoint_every=100)
     setup = dualcross_setup(smoke_world, smoke_teacher, tmp_path / "run", params)

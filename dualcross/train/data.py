@@ -93,10 +93,13 @@ class EpochIndexed(Dataset):
 
 class StepBatches(Sampler):
     """Endless batches of (epoch, index) from step ``start`` on; drop_last within each epoch.
+    ``block`` = [lo, hi) keeps that slice of every global batch (one rank's share, dualcross.
+    distributed), so the ranks together see exactly the batches of one process.
 
     A batch size larger than the dataset is clamped to its size (with a warning)."""
 
-    def __init__(self, size: int, batch_size: int, seed: int, domain: int, start: int = 0) -> None:
+    def __init__(self, size: int, batch_size: int, seed: int, domain: int, start: int = 0,
+                 block: tuple[int, int] | None = None) -> None:
         if size < 1:
             raise ValueError("cannot draw batches from an empty dataset")
         if batch_size > size:
@@ -104,11 +107,13 @@ class StepBatches(Sampler):
         self.size, self.batch_size = size, min(batch_size, size)
         self.seed, self.domain, self.start = seed, domain, start
         self.per_epoch = self.size // self.batch_size
+        self.block = block
 
     def batch(self, step: int) -> list[tuple[int, int]]:
         epoch, k = divmod(step, self.per_epoch)
         order = np.random.default_rng([self.seed, self.domain, epoch]).permutation(self.size)
-        return [(epoch, int(i)) for i in order[k * self.batch_size:(k + 1) * self.batch_size]]
+        batch = [(epoch, int(i)) for i in order[k * self.batch_size:(k + 1) * self.batch_size]]
+        return batch if self.block is None else batch[self.block[0]:self.block[1]]
 
     def __iter__(self) -> Iterator[list[tuple[int, int]]]:
         step = self.start
@@ -118,10 +123,10 @@ class StepBatches(Sampler):
 
 
 def stream(dataset: DriveDataset, batch_size: int, seed: int, start: int, num_workers: int,
-           device: torch.device | None = None) -> Iterator[Batch]:
+           device: torch.device | None = None, block: tuple[int, int] | None = None) -> Iterator[Batch]:
     """Endless training batches from step ``start`` on (see the module docstring), on ``device``
-    (pinned memory and non-blocking copies for CUDA)."""
-    sampler = StepBatches(len(dataset), batch_size, seed, dataset.opts.domain, start)
+    (pinned memory and non-blocking copies for CUDA); ``block``: one rank's slice (StepBatches)."""
+    sampler = StepBatches(len(dataset), batch_size, seed, dataset.opts.domain, start, block)
     # A private generator: the loader's base seed must not draw from (and shift) torch's global RNG.
     generator = torch.Generator().manual_seed(seed)
     cuda = device is not None and device.type == "cuda"

@@ -23,6 +23,11 @@ value: a non-finite loss part or gradient norm (checked every step), a loss abov
 ``train.max_loss_ratio`` times the run's first-step loss, or a non-finite parameter or BatchNorm
 statistic (checked at every log and before every checkpoint, so no checkpoint holds one).
 Forward passes run under the runtime's autocast (bf16 or none, dualcross.runtime).
+
+**Several processes** (torchrun, dualcross.distributed): a step's forward is one call of
+:class:`StepModule`, which DDP wraps; each rank takes its block of the global batch, the logged
+parts are means over the ranks, and rank 0 alone writes checkpoints. One process is this same
+path with no wrapper.
 """
 from __future__ import annotations
 
@@ -36,6 +41,9 @@ from typing import Iterator, Protocol
 import torch
 from tqdm import tqdm
 
+from torch import nn
+
+from dualcross import distributed
 from dualcross.config import TrainConfig
 from dualcross.data.batch import Batch
 from dualcross.data.dataset import DriveDataset
@@ -81,6 +89,8 @@ class RunSetup:
     autocast: object = contextlib.nullcontext    # () -> the forward passes' autocast context
     target_forward: bool = False    # a target batch every step without a D term (bn_adapt)
     device: torch.device = torch.device("cpu")
+    dist: distributed.Dist = distributed.SINGLE
+    batch_key: str = "train.student_batch_size"     # the param batch_size comes from (errors name it)
 
 
 @dataclass
@@ -121,12 +131,42 @@ def phase_at(phases: list[Phase], step: int) -> tuple[int, int]:
     return len(phases) - 1, start - phases[-1].steps
 
 
+def _stream(setup: RunSetup, dataset: DriveDataset, offset: int) -> Iterator[Batch]:
+    block = setup.dist.block(setup.batch_size, setup.batch_key) if setup.dist.active else None
+    return stream(dataset, setup.batch_size, setup.seed, offset, setup.train.num_workers, setup.device, block)
+
+
 def _target_stream(setup: RunSetup, phase: Phase, offset: int) -> Iterator[Batch] | None:
     if not (setup.weights.uses_target or setup.target_forward):
         return None
     if phase.target is None:
         raise ValueError(f"phase {phase.name!r}: the method needs a target dataset")
-    return stream(phase.target, setup.batch_size, setup.seed, offset, setup.train.num_workers, setup.device)
+    return _stream(setup, phase.target, offset)
+
+
+class StepModule(nn.Module):
+    """A step's forward as one module call: ``part`` "all" is the whole objective (source, target,
+    discriminators, teacher); "source" / "target" are train.alternate's two halves. Returns (loss,
+    parts). The teacher is not a submodule: frozen, outside DDP's parameters and buffers."""
+
+    def __init__(self, model, teacher: LiftSplatNet | None, weights: LossWeights, pos_weight) -> None:
+        super().__init__()
+        self.model = model
+        self._teacher = (teacher,)
+        self.weights, self.pos_weight = weights, pos_weight
+
+    def forward(self, source: Batch | None, target: Batch | None, part: str = "all"):
+        teacher = self._teacher[0]
+        if part == "all":
+            return objective(self.model, teacher, source, target, self.weights, self.pos_weight)
+        if part == "source":
+            parts = source_parts(self.model, teacher, source, self.weights, self.pos_weight)
+        elif part == "target":
+            parts = target_parts(self.model, target, self.weights)
+        else:
+            raise ValueError(f"part must be all, source or target, got {part!r}")
+        loss = weighted_sum(parts, self.weights)
+        return loss, {**parts, "loss": loss}
 
 
 def _optimizer_step(setup: RunSetup, optimizer: torch.optim.Optimizer, loss: torch.Tensor) -> float:
@@ -141,34 +181,42 @@ class DivergenceError(FloatingPointError):
     """Training diverged; the message names the step, the part and the value."""
 
 
+def step_module(setup: RunSetup) -> nn.Module:
+    """The module a step calls: StepModule, in DDP on several processes."""
+    module = StepModule(setup.model, setup.teacher, setup.weights, setup.train.pos_weight)
+    return distributed.wrap(module, setup.dist, find_unused=setup.train.alternate)
+
+
 def train_step(setup: RunSetup, optimizer: torch.optim.Optimizer, source: Batch,
-               target: Batch | None, step: int = 0) -> dict[str, float]:
+               target: Batch | None, step: int = 0, module: nn.Module | None = None) -> dict[str, float]:
     """One step (module docstring); returns the unweighted parts, the total and the grad norm.
-    ``step`` (1-based, the step being taken) only names it in a DivergenceError."""
+    ``step`` (1-based, the step being taken) only names it in a DivergenceError; ``module`` is
+    step_module(setup) (made here when None). On several processes every check sees the parts'
+    means over the ranks, so all ranks stop together."""
+    module = step_module(setup) if module is None else module
     if not setup.train.alternate or target is None:
         with setup.autocast():
-            loss, parts = objective(setup.model, setup.teacher, source, target, setup.weights,
-                                    setup.train.pos_weight)
-        _check_finite(parts, step)
+            loss, parts = module(source, target)
+        _check_finite(parts, step, setup.dist)
         norm = _optimizer_step(setup, optimizer, loss)
     else:
         with setup.autocast():
-            src = source_parts(setup.model, setup.teacher, source, setup.weights, setup.train.pos_weight)
-            src_loss = weighted_sum(src, setup.weights)
-        _check_finite({**src, "loss": src_loss}, step)
+            src_loss, src = module(source, None, "source")
+        _check_finite(src, step, setup.dist)
         norm = _optimizer_step(setup, optimizer, src_loss)
+        src = {k: v for k, v in src.items() if k != "loss"}
         if not setup.weights.uses_target:                      # bn_adapt: statistics only
             with setup.autocast():
                 adapt_statistics(setup.model, target)
             parts = {**src, "loss": src_loss.detach()}
         else:
             with setup.autocast():
-                tgt = target_parts(setup.model, target, setup.weights)
-                tgt_loss = weighted_sum(tgt, setup.weights)
-            _check_finite({**tgt, "loss": tgt_loss}, step)
+                tgt_loss, tgt = module(None, target, "target")
+            _check_finite(tgt, step, setup.dist)
             _optimizer_step(setup, optimizer, tgt_loss)
+            tgt = {k: v for k, v in tgt.items() if k != "loss"}
             parts = {**add_parts(src, tgt), "loss": src_loss.detach() + tgt_loss.detach()}
-    values = {key: float(value.detach()) for key, value in parts.items()}
+    values = distributed.mean_values({key: float(value.detach()) for key, value in parts.items()}, setup.dist)
     values["grad_norm"] = norm
     if not math.isfinite(norm):
         raise DivergenceError(f"diverged at step {step}: the gradient norm is {norm} "
@@ -180,11 +228,11 @@ def _describe(values: dict[str, float]) -> str:
     return ", ".join(f"{k}={v:.4g}" for k, v in values.items())
 
 
-def _check_finite(parts: dict[str, torch.Tensor], step: int) -> None:
-    bad = {k: float(v.detach()) for k, v in parts.items() if not torch.isfinite(v.detach()).all()}
+def _check_finite(parts: dict[str, torch.Tensor], step: int, dist: distributed.Dist = distributed.SINGLE) -> None:
+    values = distributed.mean_values({k: float(v.detach()) for k, v in parts.items()}, dist)
+    bad = [k for k, v in values.items() if not math.isfinite(v)]
     if bad:
-        raise DivergenceError(f"diverged at step {step}: non-finite {', '.join(bad)} "
-                              f"({_describe({k: float(v.detach()) for k, v in parts.items()})})")
+        raise DivergenceError(f"diverged at step {step}: non-finite {', '.join(bad)} ({_describe(values)})")
 
 
 def check_loss_scale(values: dict[str, float], reference: float, ratio: float, step: int) -> None:
@@ -242,12 +290,14 @@ def train(setup: RunSetup, logger: StepLogger, stop_after: int | None = None,
         optimizer.load_state_dict(optimizer.state_dict())
     if setup.teacher is not None:
         freeze_teacher(setup.teacher).to(setup.device, memory_format=torch.channels_last)
-    source_iter = stream(setup.source, setup.batch_size, setup.seed, start, cfg.num_workers, setup.device)
+    source_iter = _stream(setup, setup.source, start)
+    module = step_module(setup)
     phase_index, phase_start = phase_at(setup.phases, start)
     target_iter = _target_stream(setup, setup.phases[phase_index], start - phase_start)
     history: list[dict[str, float]] = []
     began, done = time.perf_counter(), start
-    bar = tqdm(total=total, initial=start, desc=setup.desc, unit="step", dynamic_ncols=True, mininterval=2.0)
+    bar = tqdm(total=total, initial=start, desc=setup.desc, unit="step", dynamic_ncols=True, mininterval=2.0,
+               disable=not setup.dist.is_main)
     try:
         for step in range(start, total):
             index, first = phase_at(setup.phases, step)
@@ -256,7 +306,7 @@ def train(setup: RunSetup, logger: StepLogger, stop_after: int | None = None,
                 bar.write(f"{setup.desc}: step {step}: target phase {setup.phases[index].name!r}")
             schedules = _set_schedules(setup, optimizer, step, total)
             target = next(target_iter) if target_iter is not None else None
-            values = train_step(setup, optimizer, next(source_iter), target, step + 1)
+            values = train_step(setup, optimizer, next(source_iter), target, step + 1, module)
             reference = values["loss"] if reference is None else reference
             check_loss_scale(values, reference, cfg.max_loss_ratio, step + 1)
             window.add({**values, **schedules})
@@ -270,7 +320,7 @@ def train(setup: RunSetup, logger: StepLogger, stop_after: int | None = None,
                 logger.log_step(done, window.means())
                 window = _Window()
             stopping = stop_after is not None and done >= stop_after
-            if done % cfg.checkpoint_every == 0 or done == total or stopping:
+            if (done % cfg.checkpoint_every == 0 or done == total or stopping) and setup.dist.is_main:
                 check_model_finite(setup.model, done)
                 save_checkpoint(setup.checkpoint, setup.model, optimizer, done, setup.params,
                                 setup.fingerprint, {"window": window.state(), "reference_loss": reference})

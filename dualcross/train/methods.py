@@ -76,10 +76,16 @@ METHODS: dict[str, Method] = {m.name: m for m in (
            description="Input-fusion teacher: LiDAR (x, y, z) painted into the pixels as three more "
                        "input channels; source only, L_GT only."),
     Method("lss", "student", "student", description="LSS, source only, the data.augment scales."),
+    Method("lss_dp", "student", "student", frozenset({"dp"}),
+           description="LSS + L_dp: naive LiDAR depth supervision, source only, no alignment "
+                       "(the paper's Table 'LiDAR supervision' row; the data.augment scales, as LSS)."),
     Method("wide_aug", "student", "student", wide_aug=True,
            description="LSS with the wide random-scale range (params.wide_aug)."),
     Method("vanilla_da", "student", "student", _DA, wide_aug=True,
            description="DA-Faster-style adversarial alignment: D1 (BEV) and D2 (image), no LiDAR."),
+    Method("progressive_da", "student", "student", _DA, wide_aug=True, progressive=True,
+           description="Vanilla DA walking the target phases on mixed shifts (Singapore-day, then all "
+                       "Singapore; train.phase_steps); equal to vanilla_da where a shift has no phases."),
     Method("depth_supv_da", "student", "student", _DA | {"dp"}, wide_aug=True,
            description="Vanilla DA + LiDAR depth supervision L_dp."),
     Method("input_fusion_teacher", "student", "student", _DA | {"dp", "T"}, teacher="input_fusion",

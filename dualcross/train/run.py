@@ -2,7 +2,8 @@
 
 A run folder (a DVC output kept with ``persist``, so a killed run resumes) holds:
 
-* ``checkpoint.pt``: model (network + discriminators), optimizer, step, RNG states, params;
+* ``checkpoint.pt``: model (network + discriminators), optimizer, step, RNG states and the values
+  of its stage file (dualcross.stage_params.trained_params), not the whole params tree;
 * ``losses.csv``: the logged loss parts, lr and GRL coefficient per step, the whole curve (a
   resumed run keeps the rows up to its resume step and appends); the stage's DVC plot file is
   copied from it when training ends, so no row is lost when DVC re-runs the stage;
@@ -32,11 +33,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from dualcross import distributed
 from dualcross.config import Params, from_dict
 from dualcross.data.cache import cache_digest
 from dualcross.model.factory import build_network
 from dualcross.model.network import LiftSplatNet
 from dualcross.runtime import configure
+from dualcross.stage_params import trained_params
 from dualcross.train.checkpoint import fingerprint, load_checkpoint
 from dualcross.train.data import dataset_of, load_manifest, make_dataset, source_focal
 from dualcross.train.loop import Phase, RunSetup, train
@@ -44,8 +47,6 @@ from dualcross.train.methods import Method, get_method
 from dualcross.train.objective import LossWeights, TrainedModel, build_heads
 
 CHECKPOINT, RUN_INFO, LOSSES, TRAIN_METRICS = "checkpoint.pt", "run.json", "losses.csv", "train_metrics.json"
-# Params sections a training does not read (evaluation, tracking, the DAG's lists).
-UNTRAINED_KEYS = ("eval", "tracking", "methods", "shifts", "profiles", "profile", "seeds")
 
 
 def read_run_info(run_dir: Path) -> dict:
@@ -68,9 +69,11 @@ def _overlay(current, stored):
 
 
 def stored_params(raw: dict, current: Params | None, source: str) -> Params:
-    """The params a checkpoint was trained with. With ``current``, keys the params schema gained
-    since take their current value and keys it lost are dropped, so an older checkpoint stays
-    loadable; without it the stored params must match the schema exactly."""
+    """The params a checkpoint was trained with. A checkpoint stores the partial tree of its
+    stage file (dualcross.stage_params.trained_params); with ``current``, every key it does not
+    hold takes its current value (also keys the schema gained since) and keys the schema lost are
+    dropped, so an older checkpoint stays loadable. Without ``current`` the stored tree must be a
+    whole params tree matching the schema exactly."""
     if current is not None:
         raw = _overlay(dataclasses.asdict(current), raw)
     return from_dict(raw, source)
@@ -134,11 +137,11 @@ def _phases(method: Method, manifest: dict, params: Params, cache_root: Path, fo
             for (name, scenes), n in zip(targets, steps)]
 
 
-def run_fingerprint(params: Params, method: Method, manifest: dict, cache_root: Path, seed: int,
+def run_fingerprint(trained: dict, method: Method, manifest: dict, cache_root: Path, seed: int,
                     teacher_info: dict | None, weights: dict[str, float]) -> str:
-    """What a run trains on: its params, seed, scenes, the cache's content digest and its
-    teacher. A checkpoint resumes only under the same fingerprint."""
-    trained = {k: v for k, v in dataclasses.asdict(params).items() if k not in UNTRAINED_KEYS}
+    """What a run trains on: its stage's params (``trained``, dualcross.stage_params.trained_params),
+    seed, scenes, the cache's content digest and its teacher. A checkpoint resumes only under the
+    same fingerprint."""
     folders = {dataset_of(manifest["source"]), dataset_of(manifest["target"])}
     data = [cache_digest(Path(cache_root) / f) for f in sorted(folders)]
     teacher = None if teacher_info is None else (teacher_info["fingerprint"], teacher_info["steps"])
@@ -147,10 +150,10 @@ def run_fingerprint(params: Params, method: Method, manifest: dict, cache_root: 
 
 def prepare(params: Params, method_name: str, shift: str, splits_dir: Path, cache_root: Path,
             out_dir: Path, teacher_dir: Path | None = None, weights: dict[str, float] | None = None,
-            *, seed: int) -> tuple[RunSetup, dict]:
+            *, seed: int, dist: distributed.Dist = distributed.SINGLE) -> tuple[RunSetup, dict]:
     """The RunSetup of a method on a shift with a training seed, and the run info to write when
     it ends. ``weights`` (from an objective file) replace ``method.weights(params)``; they must
-    switch on the same terms."""
+    switch on the same terms. ``dist``: this process's place among several (dualcross.distributed)."""
     method = get_method(method_name)
     if method.kind == "evaluate_only":
         raise ValueError(f"method {method.name!r} is not trained; see write_pointer_run")
@@ -161,7 +164,8 @@ def prepare(params: Params, method_name: str, shift: str, splits_dir: Path, cach
     weights = dict(weights if weights is not None else expected)
     loss_weights = LossWeights.from_dict(weights)
     teacher, teacher_info = _load_teacher(method, teacher_dir, params, seed)
-    runtime = configure(params.train.threads, params.train.precision, params.train.device)
+    runtime = configure(params.train.threads, params.train.precision, params.train.device,
+                        dist.local_rank if dist.active else None)
     # Every random draw of training goes through torch's generator or the data's seeded ones;
     # NumPy's and Python's global generators are seeded too, because checkpoints store their
     # states and must be a pure function of the run (bit-identical files run to run).
@@ -171,6 +175,8 @@ def prepare(params: Params, method_name: str, shift: str, splits_dir: Path, cach
     network = build_network(params.model, params.grid, params.data.final_dim, len(params.labels.classes),
                             method.network)
     model = TrainedModel(network, build_heads(network, params.model, loss_weights))
+    if dist.active and params.train.sync_batchnorm:
+        distributed.convert_sync_batchnorm(model, runtime.device.type == "cuda")
     focal = source_focal(cache_root, manifest, params)
     if method.trains_on == "target":
         source = make_dataset(cache_root, manifest["target"], manifest["target_train"], params, train=True,
@@ -181,12 +187,15 @@ def prepare(params: Params, method_name: str, shift: str, splits_dir: Path, cach
     phases = _phases(method, manifest, params, cache_root, focal, seed)
     batch_size = params.train.teacher_batch_size if method.kind == "teacher" else params.train.student_batch_size
     out_dir = Path(out_dir)
-    run_fp = run_fingerprint(params, method, manifest, cache_root, seed, teacher_info, weights)
+    trained = trained_params(params, "teacher" if method.kind == "teacher" else "student")
+    run_fp = run_fingerprint(trained, method, manifest, cache_root, seed, teacher_info, weights)
     setup = RunSetup(model=model, teacher=teacher, weights=loss_weights, source=source, phases=phases,
                      batch_size=batch_size, train=params.train, seed=seed,
-                     checkpoint=out_dir / CHECKPOINT, params=dataclasses.asdict(params),
+                     checkpoint=out_dir / CHECKPOINT, params=trained,
                      fingerprint=run_fp, desc=f"{method.name} {shift} seed {seed}",
-                     autocast=runtime.autocast, target_forward=method.uses_target, device=runtime.device)
+                     autocast=runtime.autocast, target_forward=method.uses_target, device=runtime.device,
+                     dist=dist, batch_key="train.teacher_batch_size" if method.kind == "teacher"
+                     else "train.student_batch_size")
     info = {"method": method.name, "kind": method.kind, "network": method.network, "shift": shift,
             "source": manifest["source"], "target": manifest["target"], "trains_on": method.trains_on,
             "phases": [{"name": p.name, "steps": p.steps} for p in phases],
@@ -194,7 +203,8 @@ def prepare(params: Params, method_name: str, shift: str, splits_dir: Path, cach
             "teacher": os.path.relpath(Path(teacher_dir).resolve(), out_dir.resolve()) if teacher_dir else None,
             "weights": weights, "profile": params.profile, "seed": seed, "precision": runtime.precision,
             "device": runtime.device.type,
-            "threads": runtime.threads, "dataset": params.source.dataset, "classes": list(params.labels.classes)}
+            "threads": runtime.threads, "processes": dist.world_size, "dataset": params.source.dataset,
+            "classes": list(params.labels.classes)}
     return setup, info
 
 
@@ -268,23 +278,53 @@ def execute(params: Params, method_name: str, shift: str, splits_dir: Path, cach
     """Train (or, for an evaluate-only method, point at) a method's run folder, tracked as one
     MLflow run; returns the run info. The tracking store is opened before training. ``losses``
     (a plot file) and ``train_metrics`` are copies of the run folder's curve and summary."""
-    from dualcross import tracking
     method = get_method(method_name)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     if method.kind == "evaluate_only":
+        if not distributed.from_env().is_main:         # a pointer is written once
+            return {}
         if teacher_dir is None:
             raise ValueError(f"{method.name!r} needs --teacher, the {method.evaluates!r} run folder")
         return write_pointer_run(method.name, shift, Path(teacher_dir), out_dir, params, seed)
-    setup, info = prepare(params, method.name, shift, splits_dir, cache_root, out_dir, teacher_dir, weights,
-                          seed=seed)
+    dist = distributed.setup(params.train.devices * params.train.nodes, params.train.device)
+    try:
+        setup, info = prepare(params, method.name, shift, splits_dir, cache_root, out_dir, teacher_dir, weights,
+                              seed=seed, dist=dist)
+        if not dist.is_main:                    # rank 0 writes every file and the MLflow run
+            train(setup, _NoLog(), stop_after=stop_after, resume=resume)
+            distributed.barrier(dist)
+            return info
+        info = _execute_main(setup, info, params, method, shift, out_dir, stage, seed, resume, stop_after,
+                             losses, train_metrics)
+        distributed.barrier(dist)                 # the other ranks end when rank 0's files are written
+    finally:
+        distributed.teardown(dist)
+    return info
+
+
+class _NoLog:
+    """The step logger of ranks other than 0."""
+
+    def resume(self, step: int) -> None:
+        pass
+
+    def log_step(self, step: int, values: dict[str, float]) -> None:
+        pass
+
+
+def _execute_main(setup: RunSetup, info: dict, params: Params, method: Method, shift: str, out_dir: Path,
+                  stage: str, seed: int, resume: bool, stop_after: int | None, losses: Path | None,
+                  train_metrics: Path | None) -> dict:
+    from dualcross import tracking
     start = _resumable_step(setup) if resume else 0
     # The DAG's lists and the global lambda_* are left out: a method's own weights are its
     # loss_weight.* params (an lss run logged lambda_T = 1 and looked like it distilled).
     flat = {k: v for k, v in dataclasses.asdict(params).items() if k not in tracking.NOT_LOGGED}
     tags = tracking.run_tags(stage, shift, method.name, params.profile, seed)
     tags.update({"fingerprint": setup.fingerprint, "checkpoint": tracking.repo_relative(setup.checkpoint),
-                 "precision": info["precision"], "threads": str(info["threads"])})
+                 "precision": info["precision"], "threads": str(info["threads"]),
+                 "processes": str(info["processes"])})
     with tracking.start_run(experiment=params.tracking.experiment, stage=stage, name=f"{stage}/{shift}/{method.name}",
                             tags=tags, params={**flat, "seed": seed, **tracking.loss_weight_params(info["weights"])},
                             csv_path=out_dir / LOSSES, sidecar=sidecar_path(out_dir), resume_from=start,
