@@ -6,7 +6,10 @@ bit-identical at a fixed thread count (dualcross.runtime), so this runner keeps 
 running at once. It does not replace DVC's bookkeeping, it drives it:
 
 1. ``dvc status`` gives the stages that are out of date; with every stage downstream of them
-   (their outputs will change) they are the stages to run, in DVC's own DAG order.
+   (their outputs will change) they are the stages to run, in DVC's own DAG order, regrouped
+   chain by chain (:func:`chain_order`: seed 0 of the first shift, teachers to evaluations, then
+   the next shift), so that a long run has whole shifts' results early and the report of a
+   stopped run is filled shift by shift instead of holding every teacher and no evaluation.
 2. A stage starts when every stage it depends on has finished, as
    ``dvc --wait-for-lock repro --single-item <stage>``: DVC itself checks the stage, removes its
    outputs, runs it, caches the outputs and writes its entry of ``dvc.lock``. DVC releases its
@@ -65,6 +68,35 @@ def to_run(order: list[str], upstream: dict[str, set[str]], stale: set[str]) -> 
         if stage in stale or upstream[stage] & chosen:
             chosen.add(stage)
     return [s for s in order if s in chosen]
+
+
+def chain_order(todo: list[str]) -> list[str]:
+    """``todo`` (in DAG order) regrouped by matrix chain: the stages before the first matrix
+    stage, then every ``<kind>@<shift>-<method>-<seed>`` grouped by (seed, shift) in the order the
+    chains first appear, then the rest (report). Within a group the DAG order is kept, and a stage
+    still starts only when its upstream stages are done, so the order is always valid."""
+    def chain(stage: str) -> tuple[str, str] | None:
+        name = stage.split("@", 1)
+        if len(name) < 2:
+            return None
+        parts = name[1].split("-")
+        return (parts[-1], parts[0]) if len(parts) >= 3 and parts[-1].isdigit() else None
+    first = next((i for i, s in enumerate(todo) if chain(s)), len(todo))
+    chains: dict[tuple[str, str], int] = {}
+    for stage in todo:
+        key = chain(stage)
+        if key and key not in chains:
+            chains[key] = len(chains)
+    seeds = sorted({k[0] for k in chains}, key=int)
+    shifts = list(dict.fromkeys(k[1] for k in chains))
+
+    def key(item: tuple[int, str]) -> tuple:
+        index, stage = item
+        c = chain(stage)
+        if c is None:
+            return (0 if index < first else 2, 0, 0, index)
+        return (1, seeds.index(c[0]), shifts.index(c[1]), index)
+    return [stage for _, stage in sorted(enumerate(todo), key=key)]
 
 
 def lock_outputs(root: Path) -> dict[str, tuple]:
@@ -171,7 +203,7 @@ def run(root: Path, jobs: int, dry: bool = False) -> int:
     os.chdir(root)
     order, upstream = pipeline_graph(root)
     stale = stale_stages(root)
-    todo = to_run(order, upstream, stale)
+    todo = chain_order(to_run(order, upstream, stale))
     if not todo:
         print("runner: data and pipelines are up to date")
         print(where_to_look(root))

@@ -31,3 +31,16 @@ def test_the_estimate_uses_the_stage_then_its_method_then_the_median():
     seconds, measured = estimate(todo, 2, known)
     assert measured == 3 and seconds == pytest.approx((100 + 100 + 200 + 100) / 2)
     assert estimate(todo, 2, {}) == (None, 0)
+
+
+def test_the_runner_finishes_whole_chains_first_seed_by_seed_and_shift_by_shift():
+    from dualcross.runner import chain_order
+    dag = ["params", "world", "split", "depth_gt", "teacher@a-lidar_teacher-0", "teacher@b-lidar_teacher-0",
+           "teacher@a-lidar_teacher-1", "student@a-lss-0", "student@b-lss-0", "student@a-lss-1",
+           "evaluate@a-lss-0", "evaluate@b-lss-0", "evaluate@a-lss-1", "sheets", "report"]
+    assert chain_order(dag) == ["params", "world", "split", "depth_gt",
+                                "teacher@a-lidar_teacher-0", "student@a-lss-0", "evaluate@a-lss-0",
+                                "teacher@b-lidar_teacher-0", "student@b-lss-0", "evaluate@b-lss-0",
+                                "teacher@a-lidar_teacher-1", "student@a-lss-1", "evaluate@a-lss-1",
+                                "sheets", "report"]
+    assert sorted(chain_order(dag)) == sorted(dag)
