@@ -107,11 +107,20 @@ def evaluate_claims(lookup: Lookup, context: dict) -> list[dict]:
                    "note": "baselines without runs (MonoLayout, OFT until implemented) are left out of the verdict"
                    if len(ran) < len(c1) else None})
 
-    claims.append(not_run("C2", "Naive LiDAR depth supervision alone (LSS + L_dp, no DA, no teacher) does not "
-                          "help: it is not better than LSS",
-                          "appendix table of naive LiDAR supervision under other shifts; Table 4, component "
-                          "ablation, row 2",
-                          "the ablation method LSS + L_dp (the ablation tables' issue)"))
+    c2 = []
+    for shift in ("day2night", "boston2singapore", "dry2rain", "nuscenes2lyft"):
+        comp = paired(lookup, shift, "vehicle", "lss_dp", "lss")
+        # the claim is "no gain": a comparison refutes it only when L_dp's gain is above 0
+        if comp["verdict"] != NOT_RUN:
+            comp = {**comp, "verdict": FAILS if comp["verdict"] == HOLDS else HOLDS}
+        c2.append(comp)
+    claims.append({"id": "C2", "statement": "Naive LiDAR depth supervision alone (LSS + L_dp, no DA, no teacher) "
+                   "does not help: on no shift is it better than LSS (vehicle)",
+                   "paper_table": "appendix table of naive LiDAR supervision under other shifts; Table 4, component "
+                   "ablation, row 2", "comparisons": c2,
+                   "verdict": combine([c["verdict"] for c in c2]),
+                   "note": "a comparison holds when the gain lss_dp − lss is not above 0 (its interval reaches 0 or "
+                           "below) and does not hold when the whole interval lies above 0"})
 
     steps = (("wide augmentation", "wide_aug", "lss"), ("adversarial DA", "vanilla_da", "wide_aug"),
              ("depth supervision", "depth_supv_da", "vanilla_da"), ("LiDAR teacher", "dualcross", "depth_supv_da"))
@@ -139,8 +148,10 @@ def evaluate_claims(lookup: Lookup, context: dict) -> list[dict]:
     claims.append(not_run("C7", "Denser LiDAR (more aggregated sweeps) helps the student",
                           "the figure of the LiDAR-sweep ablation",
                           "the LiDAR-density runs (1-5 sweeps)"))
-    claims.append(not_run("C8", "Progressive DA beats vanilla DA under the mixed shift (Boston→Singapore)",
-                          "Table 6: mixed domain gap, Boston→Singapore", "the Progressive DA method"))
+    c8 = [paired(lookup, "boston2singapore", cls, "progressive_da", "vanilla_da") for cls in classes_of("boston2singapore")]
+    claims.append({"id": "C8", "statement": "Progressive DA beats vanilla DA under the mixed shift (Boston→Singapore)",
+                   "paper_table": "Table 5: mixed domain gap, Boston→Singapore", "comparisons": c8,
+                   "verdict": combine([c["verdict"] for c in c8])})
 
     c9 = [paired(lookup, shift, cls, "vanilla_da", "bn_adapt") for shift in MAIN_SHIFTS for cls in classes_of(shift)]
     claims.append({"id": "C9", "statement": "(this pipeline's) The adversarial gain exceeds the BN-adaptation control: "

@@ -59,7 +59,9 @@ TITLES = {
     "boston2singapore": "Boston → Singapore — paper: Table 2",
     "nuscenes2lyft": "nuScenes → Lyft, vehicle — paper: Table 3",
     "lyft2nuscenes": "Lyft → nuScenes, vehicle — paper: appendix",
-    "mixed_domain": "Mixed domain gap, Boston → Singapore — paper: Table 6",
+    "mixed_domain": "Mixed domain gap, Boston → Singapore — paper: Table 5",
+    "ablation_modules": "Component ablation, Day → Night, vehicle — paper: Table 4",
+    "naive_lidar_supervision": "Naive LiDAR supervision on the other shifts, vehicle — paper: appendix",
 }
 # paper table id -> {paper row id: our method id}
 TABLE_ROWS = {
@@ -67,7 +69,14 @@ TABLE_ROWS = {
                           "input_fusion_teacher", "dualcross")} for t in SHIFT_TABLES},
     "mixed_domain": {"direct_inference": "lss", "vanilla_da": "vanilla_da", "progressive_da": "progressive_da",
                      "dualcross": "dualcross"},
+    # the cumulative module rows are the main table's runs (the paper's numbers coincide too)
+    "ablation_modules": {"baseline": "lss", "baseline_ls": "lss_dp", "baseline_wa": "wide_aug",
+                         "baseline_wa_ad": "vanilla_da", "baseline_wa_ad_ls": "depth_supv_da",
+                         "baseline_wa_ad_ls_lt": "dualcross"},
+    "naive_lidar_supervision": {"lss": "lss", "naive_lidar_supv": "lss_dp", "dualcross": "dualcross"},
 }
+# tables with printed differences to their first row: (table id, the baseline row's paper method id)
+DIFF_TABLES = {"ablation_modules": "baseline", "naive_lidar_supervision": "lss"}
 # rows of ours the paper's shift tables lack
 EXTRA_ROWS = {
     "bn_adapt": "BN adaptation only — control: target batches, no domain loss",
@@ -78,7 +87,8 @@ EXTRA_ROWS = {
 METHOD_LABELS = {
     "monolayout": "MonoLayout", "oft": "OFT", "lss": "LSS", "wide_aug": "Wide-range Aug.",
     "vanilla_da": "Vanilla DA", "depth_supv_da": "Depth-Supv DA", "input_fusion_teacher": "Input-fusion Teacher",
-    "dualcross": "DualCross", "progressive_da": "Progressive DA", "bn_adapt": "BN adaptation only",
+    "dualcross": "DualCross", "progressive_da": "Progressive DA", "lss_dp": "LSS + L_dp",
+    "bn_adapt": "BN adaptation only",
     "target_supervised": "Target-supervised", "lidar_teacher_on_target": "LiDAR teacher on target",
 }
 MIXED_SHIFT = "boston2singapore"
@@ -278,8 +288,11 @@ def _provenance(records: list[dict], shift: str) -> str:
 
 
 def _row_label(label: str) -> str:
-    # "(ours)" is the paper's name for its own method; here "ours" would read as this pipeline
-    return label.replace(" (ours)", "").replace(" (Ours)", "")
+    # "(ours)" is the paper's name for its own method; here "ours" would read as this pipeline.
+    # Other parentheses become a comma: a table cell has no parentheses ("DualCross, Full Model").
+    import re
+    label = label.replace(" (ours)", "").replace(" (Ours)", "")
+    return re.sub(r"\s*\(([^)]*)\)", r", \1", label)
 
 
 def table_section(table: PaperTable, lookup: "Lookup", records: list[dict], shift: str, context: dict,
@@ -312,6 +325,59 @@ def table_section(table: PaperTable, lookup: "Lookup", records: list[dict], shif
                 cells += [ours_cell(lookup, shift, method, c.cls, context), Cell("—", "blank")]
             rows.append(tuple(cells))
     return Section(f"table-{table.id}", title, (intro, Table(header, tuple(rows))))
+
+
+def paired_difference(lookup: "Lookup", shift: str, method: str, base: str, cls: str) -> tuple[float, float | None, int] | None:
+    """(mean, 95 % half-width, n) of method - base over the seeds both ran (paired by seed), or None."""
+    a, b = lookup.seeds(shift, method, cls), lookup.seeds(shift, base, cls)
+    common = sorted(set(a) & set(b))
+    if not common:
+        return None
+    mean, ci = mean_ci([a[s] - b[s] for s in common])
+    return mean, ci, len(common)
+
+
+def diff_table_section(table: PaperTable, lookup: "Lookup", records: list[dict], context: dict) -> Section:
+    """A paper table whose columns may each have their own shift and whose difference columns
+    (metric ``iou_diff``) print a row minus the table's first row: ours is the seed-paired
+    difference, mean ± 95 % half-width over the seeds both runs have."""
+    mapping = TABLE_ROWS[table.id]
+    base = mapping[DIFF_TABLES[table.id]]
+    shifts = sorted({c.shift for c in table.columns if c.shift})
+    base_label = _row_label(next(r.label for r in table.rows if r.method == DIFF_TABLES[table.id]))
+
+    def column_name(c) -> str:
+        name = c.label if c.label not in ("", "Results") else (c.cls or c.id).capitalize()
+        return name.replace("->", "→")
+    names = {c.id: column_name(c) for c in table.columns if c.metric == "iou"}
+    header = ["method"]
+    for c in table.columns:
+        name = names[c.id] if c.metric == "iou" else f"{names[c.diff_of]} − {base_label}"
+        header += [f"{name}: this pipeline", f"{name}: paper"]
+    rows = []
+    for row in table.rows:
+        ours_id = mapping.get(row.method, row.method)
+        cells = [Cell(_row_label(row.label) + ("" if ours_id == row.method else f" = `{ours_id}`"))]
+        for c in table.columns:
+            if c.metric == "iou":
+                cells.append(ours_cell(lookup, c.shift, ours_id, c.cls, context))
+            else:
+                d = paired_difference(lookup, c.shift, ours_id, base, c.cls)
+                if ours_id == base:
+                    cells.append(Cell("—", "blank"))
+                elif d is None:
+                    cells.append(why_missing(ours_id, c.shift, context, lookup) if format_mean(
+                        lookup.aggregate(c.shift, ours_id, c.cls)) is None else why_missing(base, c.shift, context, lookup))
+                else:
+                    mean, ci, n = d
+                    cells.append(Cell(f"{mean:+.1f}" + ("" if ci is None else f" ± {ci:.1f}") + f", n = {n}", "ours"))
+            cells.append(paper_cell(row.value(c.id)))
+        rows.append(tuple(cells))
+    where = "; ".join(f"{sh}: {_provenance(records, sh)}" for sh in shifts)
+    intro = (f"Target-val IoU %; differences to the `{base}` row are paired by seed. Under \"this pipeline\": "
+             f"mean ± half-width of the 95 % interval over the seeds (Student t); {where}. Rows that are runs of "
+             "the shift tables name them; nothing is trained twice.")
+    return Section(f"table-{table.id}", TITLES.get(table.id, table.id), (intro, Table(tuple(header), tuple(rows))))
 
 
 def gap_blocks(lookup: "Lookup", shift: str, classes: list[str], context: dict) -> tuple[str | Table, ...]:
@@ -359,6 +425,8 @@ def build_tables(records: list[dict], context: dict) -> Document:
                               section.blocks + gap_blocks(lookup, tid, classes, context))
         sections.append(section)
     sections.append(table_section(tables["mixed_domain"], lookup, records, MIXED_SHIFT, context, extra_rows=False))
+    for tid in DIFF_TABLES:
+        sections.append(diff_table_section(tables[tid], lookup, records, context))
     return Document("DualCross: this pipeline's numbers beside the paper's", INTRO, tuple(sections))
 
 

@@ -1,0 +1,80 @@
+"""The ablation tables rendered from the main runs (component ablation, naive LiDAR supervision)
+with seed-paired differences, and the claims C2 and C8, on hand-made records."""
+from __future__ import annotations
+
+import pytest
+
+from dualcross.report.claims import FAILS, HOLDS, NOT_RUN, evaluate_claims
+from dualcross.report.results import Lookup, aggregate, build_tables, render_markdown
+
+SEEDS = [0, 1, 2]
+
+
+def records(values: dict[tuple[str, str], list[float]]) -> list[dict]:
+    """Per-seed vehicle target-val records (IoU %) of {(shift, method): [seed 0, 1, 2]}, plus aggregates."""
+    out = []
+    for (shift, method), per_seed in values.items():
+        for seed, v in zip(SEEDS, per_seed):
+            out.append({"table": None, "shift": shift, "method": method, "class": "vehicle", "split": "target_val",
+                        "metric": "iou", "value": v, "seed": seed, "profile": "default", "dataset": "synthetic"})
+    return out + aggregate(out)
+
+
+def context(methods) -> dict:
+    return {"shifts": ["day2night", "dry2rain", "boston2singapore", "nuscenes2lyft"], "methods": list(methods),
+            "seeds": SEEDS}
+
+
+def section(doc, title_start: str):
+    return next(s for s in doc.sections if s.title.startswith(title_start))
+
+
+def test_component_ablation_rows_are_the_main_runs_with_seed_paired_differences():
+    rs = records({("day2night", "lss"): [10.0, 11.0, 12.0], ("day2night", "wide_aug"): [12.0, 14.0, 13.0],
+                  ("day2night", "vanilla_da"): [12.5, 14.5, 13.5]})
+    doc = build_tables(rs, context(["lss", "lss_dp", "wide_aug", "vanilla_da", "depth_supv_da", "dualcross"]))
+    table = section(doc, "Component ablation").blocks[1]
+    assert table.header[1:5] == ("Vehicle: this pipeline", "Vehicle: paper", "Vehicle − Baseline: this pipeline",
+                                 "Vehicle − Baseline: paper")
+    rows = {r[0].text: r for r in table.rows}
+    assert rows["Baseline = `lss`"][1].text == "11.0 ± 2.5" and rows["Baseline = `lss`"][3].text == "—"
+    # wide_aug - lss per seed: +2, +3, +1 -> mean +2.0, sd 1, t(2) 4.303 / sqrt 3 = 2.48
+    assert rows["Baseline + WA = `wide_aug`"][3].text == "+2.0 ± 2.5, n = 3"
+    assert rows["Baseline + WA + AD = `vanilla_da`"][3].text == "+2.5 ± 2.5, n = 3"
+    assert rows["Baseline + LS = `lss_dp`"][1].kind == "not_run" and "evaluate@day2night-lss_dp-0" in rows[
+        "Baseline + LS = `lss_dp`"][1].text
+    assert rows["Baseline + WA = `wide_aug`"][4].text == "3.6"          # the paper's printed difference
+    assert "Component ablation" in render_markdown(doc)
+
+
+def test_naive_lidar_supervision_has_a_column_pair_per_shift():
+    rs = records({(s, m): [10.0, 11.0, 12.0] if m == "lss" else [10.5, 11.0, 11.5]
+                  for s in ("boston2singapore", "dry2rain", "nuscenes2lyft") for m in ("lss", "lss_dp")})
+    doc = build_tables(rs, context(["lss", "lss_dp", "dualcross"]))
+    table = section(doc, "Naive LiDAR supervision").blocks[1]
+    assert len(table.header) == 1 + 6 * 2
+    row = next(r for r in table.rows if "`lss_dp`" in r[0].text)
+    assert [row[i].text for i in (3, 7, 11)] == ["+0.0 ± 1.2, n = 3"] * 3
+
+
+def test_claim_c2_holds_without_a_gain_and_fails_with_one():
+    methods = ["lss", "lss_dp"]
+    same = {(s, m): [10.0, 11.0, 12.0] if m == "lss" else [10.4, 10.9, 12.1]
+            for s in ("day2night", "boston2singapore", "dry2rain", "nuscenes2lyft") for m in methods}
+    c2 = next(c for c in evaluate_claims(Lookup(records(same)), context(methods)) if c["id"] == "C2")
+    assert c2["verdict"] == HOLDS and all(c["verdict"] == HOLDS for c in c2["comparisons"])
+    gain = dict(same)
+    gain[("dry2rain", "lss_dp")] = [13.0, 14.1, 14.9]                  # +3 on every seed
+    c2 = next(c for c in evaluate_claims(Lookup(records(gain)), context(methods)) if c["id"] == "C2")
+    assert c2["verdict"] == FAILS
+    c2 = next(c for c in evaluate_claims(Lookup(records({})), context(methods)) if c["id"] == "C2")
+    assert c2["verdict"] == NOT_RUN
+
+
+def test_claim_c8_compares_progressive_with_vanilla_da_on_the_mixed_shift():
+    rs = records({("boston2singapore", "vanilla_da"): [10.0, 11.0, 12.0],
+                  ("boston2singapore", "progressive_da"): [12.0, 13.2, 13.9]})
+    c8 = next(c for c in evaluate_claims(Lookup(rs), context(["vanilla_da", "progressive_da"])) if c["id"] == "C8")
+    vehicle = next(c for c in c8["comparisons"] if c["class"] == "vehicle")
+    assert vehicle["verdict"] == HOLDS and vehicle["mean"] == pytest.approx(2.0333, abs=1e-3)
+    assert "Table 5" in c8["paper_table"]
