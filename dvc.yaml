@@ -7,10 +7,8 @@
 # dualcross/stage_params.py); every stage depends on its file and on the library code it runs.
 # Training and evaluation go through `stages.launch`, which runs the stage in its own process or,
 # when params ask for several devices (train.devices x train.nodes, eval.devices), under torchrun.
-# One compromise: DVC's matrix gives every student the same dependency list, so each depends on
-# both teachers of its shift and seed. A student that does not distil ignores them (they are not
-# in its fingerprint): if only a teacher changes, DVC restarts it, it resumes from its finished
-# checkpoint in seconds and writes the same files, and nothing downstream re-runs.
+# The teacher, student and evaluate stages are the runs of the chosen tables (param `tables`),
+# listed in runs.yaml (dualcross/tables.py); each student depends on the one teacher run it reads.
 #
 # Metrics (metrics/, reports/) and training curves (plots/) live outside the git-ignored data/
 # so that git versions them and `dvc exp show` / `dvc plots diff` compare revisions. No output
@@ -18,12 +16,15 @@
 # hashes as the committed dvc.lock.
 vars:
   - params.yaml
+  - runs.yaml       # the runs of the chosen tables (python -m dualcross.tables sync; dualcross/tables.py)
 
 stages:
   params:
-    cmd: python -m stages.params --params params.yaml --out data/params
+    cmd: python -m stages.params --params params.yaml --runs runs.yaml --out data/params
     deps:
       - params.yaml
+      - runs.yaml
+      - dualcross/tables.py
       - stages/params.py
       - dualcross/config.py
       - dualcross/model/spec.py
@@ -36,6 +37,7 @@ stages:
       - seeds
       - shifts
       - methods
+      - tables
       - lambda_T
       - lambda_dp
       - lambda_D1
@@ -101,118 +103,112 @@ stages:
           cache: false
 
   teacher:
-    matrix:
-      shift: ${shifts}
-      kind: [lidar_teacher, input_fusion]
-      seed: ${seeds}
-    cmd: >-
-      python -m stages.launch --params params.yaml --section train -- stages.teacher --params params.yaml --splits data/splits --cache data/cache
-      --shift ${item.shift} --method ${item.kind} --seed ${item.seed}
-      --out data/teacher/${item.shift}-${item.kind}-${item.seed}
-      --losses plots/teacher/${item.shift}-${item.kind}-${item.seed}.csv
-    deps:
-      - data/params/teacher.json
-      - stages/teacher.py
-      - stages/__init__.py
-      - stages/launch.py
-      - dualcross/distributed.py
-      - dualcross/stage_params.py
-      - dualcross/config.py
-      - dualcross/geometry.py
-      - dualcross/runtime.py
-      - dualcross/train
-      - dualcross/model
-      - dualcross/losses.py
-      - dualcross/data
-      - dualcross/tracking.py
-      - data/splits/${item.shift}.json
-      - data/cache
-    outs:
-      # persist: a killed `dvc repro` resumes from the checkpoint (which carries a fingerprint)
-      - data/teacher/${item.shift}-${item.kind}-${item.seed}:
-          persist: true
-      - plots/teacher/${item.shift}-${item.kind}-${item.seed}.csv:   # the loss curve (report figures)
-          cache: false
+    foreach: ${runs.teacher}        # <shift>-<kind>-<seed>: the teachers the chosen students need
+    do:
+      cmd: >-
+        python -m stages.launch --params params.yaml --section train -- stages.teacher --params params.yaml --splits data/splits --cache data/cache
+        --shift ${item.shift} --method ${item.kind} --seed ${item.seed}
+        --out data/teacher/${item.shift}-${item.kind}-${item.seed}
+        --losses plots/teacher/${item.shift}-${item.kind}-${item.seed}.csv
+      deps:
+        - data/params/teacher.json
+        - stages/teacher.py
+        - stages/__init__.py
+        - stages/launch.py
+        - dualcross/distributed.py
+        - dualcross/stage_params.py
+        - dualcross/config.py
+        - dualcross/geometry.py
+        - dualcross/runtime.py
+        - dualcross/train
+        - dualcross/model
+        - dualcross/losses.py
+        - dualcross/data
+        - dualcross/tracking.py
+        - data/splits/${item.shift}.json
+        - data/cache
+      outs:
+        # persist: a killed `dvc repro` resumes from the checkpoint (which carries a fingerprint)
+        - data/teacher/${item.shift}-${item.kind}-${item.seed}:
+            persist: true
+        - plots/teacher/${item.shift}-${item.kind}-${item.seed}.csv:   # the loss curve (report figures)
+            cache: false
 
   student:
-    matrix:
-      shift: ${shifts}
-      method: ${methods}
-      seed: ${seeds}
-    cmd: >-
-      python -m stages.launch --params params.yaml --section train -- stages.student --params params.yaml --splits data/splits --cache data/cache
-      --shift ${item.shift} --method ${item.method} --seed ${item.seed}
-      --objective data/params/objective/${item.method}.json --teachers data/teacher
-      --out data/student/${item.shift}-${item.method}-${item.seed}
-      --losses plots/student/${item.shift}-${item.method}-${item.seed}.csv
-    deps:
-      - data/params/student.json
-      - data/params/objective/${item.method}.json
-      - stages/student.py
-      - stages/__init__.py
-      - stages/launch.py
-      - dualcross/distributed.py
-      - dualcross/stage_params.py
-      - dualcross/config.py
-      - dualcross/geometry.py
-      - dualcross/runtime.py
-      - dualcross/train
-      - dualcross/model
-      - dualcross/losses.py
-      - dualcross/data
-      - dualcross/tracking.py
-      - data/splits/${item.shift}.json
-      - data/cache
-      - data/teacher/${item.shift}-lidar_teacher-${item.seed}
-      - data/teacher/${item.shift}-input_fusion-${item.seed}
-    outs:
-      - data/student/${item.shift}-${item.method}-${item.seed}:
-          persist: true
-      - plots/student/${item.shift}-${item.method}-${item.seed}.csv:   # the loss curve (report figures)
-          cache: false
+    foreach: ${runs.student}        # <shift>-<method>-<seed>
+    do:
+      cmd: >-
+        python -m stages.launch --params params.yaml --section train -- stages.student --params params.yaml --splits data/splits --cache data/cache
+        --shift ${item.shift} --method ${item.method} --seed ${item.seed}
+        --objective data/params/objective/${item.method}.json --teachers data/teacher
+        --out data/student/${item.shift}-${item.method}-${item.seed}
+        --losses plots/student/${item.shift}-${item.method}-${item.seed}.csv
+      deps:
+        - data/params/student.json
+        - data/params/objective/${item.method}.json
+        - stages/student.py
+        - stages/__init__.py
+        - stages/launch.py
+        - dualcross/distributed.py
+        - dualcross/stage_params.py
+        - dualcross/config.py
+        - dualcross/geometry.py
+        - dualcross/runtime.py
+        - dualcross/train
+        - dualcross/model
+        - dualcross/losses.py
+        - dualcross/data
+        - dualcross/tracking.py
+        - data/splits/${item.shift}.json
+        - data/cache
+        - ${item.teacher}             # the teacher run it reads (or its split file again)
+      outs:
+        - data/student/${item.shift}-${item.method}-${item.seed}:
+            persist: true
+        - plots/student/${item.shift}-${item.method}-${item.seed}.csv:   # the loss curve (report figures)
+            cache: false
 
   evaluate:
-    matrix:
-      shift: ${shifts}
-      method: ${methods}
-      seed: ${seeds}
-    cmd: >-
-      python -m stages.launch --params params.yaml --section eval -- stages.evaluate --params params.yaml --splits data/splits --cache data/cache
-      --model data/student/${item.shift}-${item.method}-${item.seed}
-      --out data/eval/${item.shift}-${item.method}-${item.seed}
-      --metrics metrics/eval/${item.shift}-${item.method}-${item.seed}.json
-    deps:
-      - data/params/evaluate.json
-      - stages/evaluate.py
-      - stages/launch.py
-      - dualcross/distributed.py
-      - dualcross/stage_params.py
-      - dualcross/config.py
-      - dualcross/geometry.py
-      - dualcross/runtime.py
-      - dualcross/evaluate.py
-      - dualcross/train
-      - dualcross/tracking.py
-      - dualcross/model
-      - dualcross/data
-      - dualcross/viz.py
-      - data/splits/${item.shift}.json
-      - data/cache
-      - data/student/${item.shift}-${item.method}-${item.seed}
-      - dualcross/serving.py
-    outs:
-      - data/eval/${item.shift}-${item.method}-${item.seed}/pictures
-      # the whole breakdown (near/mid/far, samples, depth CEE); the DVC metric is the report's
-      # metrics/headline.json, so that `dvc exp show` has a few dozen metric columns, not 3,756
-      - metrics/eval/${item.shift}-${item.method}-${item.seed}.json:
-          cache: false
+    foreach: ${runs.evaluate}       # <shift>-<method>-<seed>
+    do:
+      cmd: >-
+        python -m stages.launch --params params.yaml --section eval -- stages.evaluate --params params.yaml --splits data/splits --cache data/cache
+        --model data/student/${item.shift}-${item.method}-${item.seed}
+        --out data/eval/${item.shift}-${item.method}-${item.seed}
+        --metrics metrics/eval/${item.shift}-${item.method}-${item.seed}.json
+      deps:
+        - data/params/evaluate.json
+        - stages/evaluate.py
+        - stages/launch.py
+        - dualcross/distributed.py
+        - dualcross/stage_params.py
+        - dualcross/config.py
+        - dualcross/geometry.py
+        - dualcross/runtime.py
+        - dualcross/evaluate.py
+        - dualcross/train
+        - dualcross/tracking.py
+        - dualcross/model
+        - dualcross/data
+        - dualcross/viz.py
+        - data/splits/${item.shift}.json
+        - data/cache
+        - data/student/${item.shift}-${item.method}-${item.seed}
+        - dualcross/serving.py
+      outs:
+        - data/eval/${item.shift}-${item.method}-${item.seed}/pictures
+        # the whole breakdown (near/mid/far, samples, depth CEE); the DVC metric is the report's
+        # metrics/headline.json, so that `dvc exp show` has a few dozen metric columns, not 3,756
+        - metrics/eval/${item.shift}-${item.method}-${item.seed}.json:
+            cache: false
 
   report:
     cmd: >-
-      python -m stages.report --params params.yaml --eval metrics/eval --out reports
+      python -m stages.report --params params.yaml --runs runs.yaml --eval metrics/eval --out reports
       --headline metrics/headline.json --curves plots/student --pictures data/eval
     deps:
       - data/params/report.json
+      - runs.yaml
       - stages/report.py
       - dualcross/config.py
       - dualcross/stage_params.py

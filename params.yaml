@@ -151,6 +151,12 @@ eval:
 methods: [lss, lss_dp, wide_aug, vanilla_da, progressive_da, depth_supv_da, input_fusion_teacher, dualcross,
           bn_adapt, target_supervised, lidar_teacher_on_target]
 
+# What `dvc repro` builds (dualcross/tables.py): `main` (every method above on every shift), the
+# ablation tables (ablation_modules, naive_lidar_supervision, mixed_domain), or `all`. Runs the
+# tables share are trained once. An edit of tables, seeds, shifts or methods goes through
+# `python -m dualcross.tables exp-run -S ...` (it updates runs.yaml, then runs `dvc exp run`).
+tables: [main]
+
 # Wide-range Aug. (wide_aug and every DA method): random scales relative to the fit scale. The
 # paper does not record its range; this one is log-symmetric (x0.75 .. x1.33) around 1.
 wide_aug:

@@ -408,12 +408,21 @@ class Params:
     train: TrainConfig
     eval: EvalConfig
     methods: list[str]
+    tables: list[str]               # what dvc repro builds (dualcross.tables): main, ablation ids, or all
     wide_aug: WideAugConfig
     tracking: TrackingConfig
     profiles: dict[str, dict]
 
     def validate(self, key: str) -> list[str]:
         problems = []
+        from dualcross.tables import TablesError, expand  # torch-free
+        try:
+            if not self.tables:
+                problems.append("tables: list at least one table (main: the shift tables)")
+            else:
+                expand(list(self.tables))
+        except TablesError as err:
+            problems.append(str(err))
         if not self.seeds:
             problems.append("seeds: list at least one training seed")
         elif len(set(self.seeds)) != len(self.seeds) or min(self.seeds) < 0:

@@ -201,6 +201,16 @@ def estimate(todo: list[str], jobs: int, durations: dict[str, float]) -> tuple[f
 def run(root: Path, jobs: int, dry: bool = False) -> int:
     from tqdm import tqdm
     os.chdir(root)
+    if (root / "params.yaml").is_file():         # the run list of the chosen tables (dualcross.tables)
+        from dualcross.tables import TablesError, runs_of_params, summary, sync
+        try:
+            changed = sync(root / "params.yaml", root / "runs.yaml")
+            raw = __import__("yaml").safe_load((root / "params.yaml").read_text())
+            print(f"runner: runs.yaml {'updated' if changed else 'up to date'}: "
+                  f"{summary(runs_of_params(raw), raw['tables'])}")
+        except (TablesError, KeyError) as err:
+            print(f"runner: params.yaml: {err}", file=sys.stderr)
+            return 1
     order, upstream = pipeline_graph(root)
     stale = stale_stages(root)
     todo = chain_order(to_run(order, upstream, stale))

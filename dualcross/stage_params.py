@@ -56,7 +56,7 @@ def stage_params(params: Params) -> dict[str, dict]:
         "student": {**_pick(p, training),
                     "train": {k: v for k, v in train.items() if k not in TEACHER_ONLY}},
         "evaluate": _pick(p, ["eval"]),
-        "report": _pick(p, ["profile", "shifts", "methods", "seeds", "source.dataset"]),
+        "report": _pick(p, ["profile", "shifts", "methods", "seeds", "tables", "source.dataset"]),
     }
     weights = params.model.encoder_weights
     if weights not in ("", "random") and Path(weights).is_file():

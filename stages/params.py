@@ -9,6 +9,9 @@ It depends on the whole params.yaml file, so it runs on every change of it, firs
 * ``model.encoder_weights`` must name an existing file when set; the paper profile needs one
   (ImageNet weights, which the pipeline never downloads) unless it says ``random``
   (dualcross.paper_settings.weights_problems);
+* ``--runs`` (runs.yaml, the runs dvc.yaml's stages are made of) must be what params.yaml's
+  tables, shifts, methods and seeds give (dualcross.tables); a stale one stops the stage with the
+  command that syncs it, before DVC runs a stage of the old run list;
 * it writes one resolved file per stage kind under ``--out``; each other stage depends on its
   file, which changes only when a value that stage reads changes.
 """
@@ -46,6 +49,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--params", default="params.yaml")
     ap.add_argument("--out", required=True, help="folder of the per-stage params files")
+    ap.add_argument("--runs", default=None, help="runs.yaml to check against the params (dualcross.tables)")
     args = ap.parse_args(argv)
     try:
         params = load(args.params)
@@ -60,6 +64,16 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{args.params}: {what} is not there (nothing was run):", file=sys.stderr)
             for problem in problems:
                 print(f"  {problem}", file=sys.stderr)
+            return 1
+    if args.runs is not None:
+        import yaml
+
+        from dualcross.config import Yaml12Loader
+        from dualcross.tables import TablesError, check
+        try:
+            check(yaml.load(Path(args.params).read_text(), Loader=Yaml12Loader), Path(args.runs))
+        except TablesError as err:
+            print(f"{args.params}: {err} (nothing was run)", file=sys.stderr)
             return 1
     written = write_stage_params(params, Path(args.out))
     print(f"params: {args.params} is valid (profile {params.profile}); {len(written)} stage files in {args.out}")

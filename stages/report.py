@@ -36,6 +36,8 @@ def mlflow_hint(experiment: str) -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--params", default="params.yaml")
+    ap.add_argument("--runs", default=None, help="runs.yaml (the evaluations are those of params' tables; "
+                    "dvc.yaml passes it so that the report re-runs when the run list changes)")
     ap.add_argument("--eval", required=True, help="folder of evaluation metrics (<shift>-<method>-<seed>.json)")
     ap.add_argument("--out", required=True, help="folder of results.json, tables.md, claims.*, figures/, index.html")
     ap.add_argument("--headline", default=None, help="where to write the headline metrics JSON "
@@ -46,10 +48,13 @@ def main(argv: list[str] | None = None) -> int:
                     "(data/eval/<shift>-<method>-<seed>/pictures/); without it the page shows no pictures")
     args = ap.parse_args(argv)
     params = load(args.params)
-    files = [Path(args.eval) / f"{s}-{m}-{seed}.json" for s in params.shifts for m in params.methods
-             for seed in params.seeds]
     from dualcross.stage_params import stage_params
+    from dualcross.tables import runs
+    evaluations = runs(list(params.tables), list(params.shifts), list(params.methods), list(params.seeds))["evaluate"]
+    files = [Path(args.eval) / f"{key}.json" for key in evaluations]
+    configured = sorted({(e["shift"], e["method"]) for e in evaluations.values()})
     context = {"shifts": list(params.shifts), "methods": list(params.methods), "seeds": list(params.seeds),
+               "configured": configured, "tables": list(params.tables),
                "profile": params.profile, "dataset": params.source.dataset,
                "params_digest": params_digest(stage_params(params)["report"])}
     out = Path(args.out)

@@ -45,6 +45,7 @@ def pipeline(tmp_path_factory):
            "MLFLOW_TRACKING_URI": f"sqlite:///{root / 'mlflow.db'}", "MLFLOW_DISABLE_TELEMETRY": "true",
            "DVC_NO_ANALYTICS": "1"}
     env.pop("DVC_ROOT", None)
+    _run([sys.executable, "-m", "dualcross.tables", "sync"], root, env)     # the run list of these params
     for cmd in (["git", "init", "-q"], ["git", "add", "-A"],
                 ["git", "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "smoke"]):
         _run(cmd, root, env)

@@ -78,3 +78,27 @@ def test_claim_c8_compares_progressive_with_vanilla_da_on_the_mixed_shift():
     vehicle = next(c for c in c8["comparisons"] if c["class"] == "vehicle")
     assert vehicle["verdict"] == HOLDS and vehicle["mean"] == pytest.approx(2.0333, abs=1e-3)
     assert "Table 5" in c8["paper_table"]
+
+
+def test_variant_tables_and_their_claims():
+    rs = records({("day2night", "dualcross"): [15.0, 16.0, 17.0], ("day2night", "dualcross_dp_majority"): [13.0, 14.2, 14.9],
+                  ("day2night", "dualcross_soft_label"): [15.1, 15.8, 17.2]})
+    ctx = {**context(["dualcross"]), "configured": [("day2night", "dualcross"), ("day2night", "dualcross_dp_majority"),
+                                                    ("day2night", "dualcross_dp_random"),
+                                                    ("day2night", "dualcross_soft_label")],
+           "tables": ["main", "depth_supervision", "teacher_supervision"]}
+    doc = build_tables(rs, ctx)
+    depth = {r[0].text: r for r in section(doc, "Depth ground-truth signal").blocks[1].rows}
+    assert depth["Majority Voting"][1].text == "14.0 ± 2.4" and depth["Point Number Distribution"][1].text == "16.0 ± 2.5"
+    assert depth["Random Selection"][1].kind == "not_run"                    # chosen, not run yet
+    teacher = {r[0].text: r for r in section(doc, "LiDAR-teacher supervision").blocks[1].rows}
+    assert teacher["Soft-label Supervision"][1].text.startswith("16.0 ±")
+    lookup = Lookup(rs)
+    claims = {c["id"]: c for c in evaluate_claims(lookup, ctx)}
+    vehicle = [c for c in claims["C5"]["comparisons"] if c["class"] == "vehicle" and c["b"] == "dualcross_dp_majority"]
+    assert vehicle[0]["verdict"] == HOLDS
+    c6 = [c for c in claims["C6"]["comparisons"] if c["class"] == "vehicle"][0]
+    assert c6["verdict"] not in (HOLDS, NOT_RUN)                              # within noise: inconclusive
+    unchosen = build_tables(rs, {**context(["dualcross"]), "tables": ["main"]})
+    row = {r[0].text: r for r in section(unchosen, "Depth ground-truth signal").blocks[1].rows}["Random Selection"]
+    assert "not chosen" in row[1].text and "tables=[main,depth_supervision]" in row[1].text

@@ -34,17 +34,19 @@ def test_a_profile_override_reaches_only_the_stages_that_read_it():
 
 
 def test_a_loss_weight_reaches_only_the_methods_that_use_it():
-    assert changed(lambda_T=0.5) == {"objective/dualcross", "objective/input_fusion_teacher"}
+    variants = ("dualcross_dp_majority", "dualcross_dp_random", "dualcross_dp_softmax", "dualcross_soft_label")
+    assert changed(lambda_T=0.5) == {f"objective/{m}" for m in ("dualcross", "input_fusion_teacher", *variants)}
     assert changed(lambda_D1=0.2) == {f"objective/{m}" for m in ("vanilla_da", "progressive_da", "depth_supv_da",
-                                                                "dualcross", "input_fusion_teacher")}
+                                                                "dualcross", "input_fusion_teacher", *variants)}
     assert changed(lambda_dp=0.1) == {f"objective/{m}" for m in ("lss_dp", "depth_supv_da", "dualcross",
-                                                                "input_fusion_teacher")}
+                                                                "input_fusion_teacher", *variants)}
 
 
 def test_tracking_and_the_lists_train_nothing():
     assert changed(tracking__experiment="other") == set()
     assert changed(seeds=[0]) == {"report"}
     assert changed(methods=["lss", "dualcross"]) == {"report"}
+    assert changed(tables=["main", "depth_supervision"]) == {"report"}
     assert changed(eval__pictures=2) == set()                # the default profile sets its own
     assert changed(profiles__default__eval__pictures=2) == {"evaluate"}
 

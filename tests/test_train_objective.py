@@ -3,6 +3,7 @@ and the method table / schedules it is configured from. Synthetic batches, no wo
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -84,7 +85,8 @@ def test_method_weights_come_from_the_top_level_lambdas_and_zero_elsewhere():
 
 def test_only_methods_with_the_teacher_term_read_lambda_T():
     readers = {name for name, m in METHODS.items() if "lambda_T" in m.param_keys()}
-    assert readers == {"dualcross", "input_fusion_teacher"}
+    assert readers == {"dualcross", "input_fusion_teacher", "dualcross_dp_majority", "dualcross_dp_random",
+                       "dualcross_dp_softmax", "dualcross_soft_label"}
     assert not any(k.startswith("lambda_") for k in get_method("lidar_teacher").param_keys())
 
 
@@ -221,3 +223,79 @@ def test_a_per_class_network_gets_heads_of_its_concatenated_width():
     loss, parts = objective(model, None, make_batch(0, 0), make_batch(1, 1),
                             dataclasses.replace(ALL_ON, T=0.0), 2.13)
     assert torch.isfinite(loss) and {"L_D1", "L_D2", "L_dp"} <= set(parts)
+
+
+# --------------------------------------------------------------------------------------------
+# The ablation variants: another L_dp target (the depth-GT table), soft-label distillation
+# --------------------------------------------------------------------------------------------
+
+def test_a_depth_target_changes_only_the_l_dp_target_not_depth_gt_or_the_augmentation(smoke_world):
+    from dualcross.config import load
+    from dualcross.data.dataset import collate
+    from dualcross.train.data import load_manifest, make_dataset
+    params = load(smoke_world.params)
+    manifest = load_manifest(smoke_world.splits, "day2night")
+    kw = dict(train=True, label=0, seed=3, wide_aug=True)
+    plain = make_dataset(smoke_world.cache, manifest["source"], manifest["source_train"], params, **kw)
+    batches = {}
+    for kind in ("majority", "random", "softmax", "count"):
+        ds = make_dataset(smoke_world.cache, manifest["source"], manifest["source_train"], params, depth_target=kind, **kw)
+        batches[kind] = collate([ds[0], ds[1]])
+    ref = collate([plain[0], plain[1]])
+    assert ref.depth_target is None
+    valid = ref.depth_valid.unsqueeze(2).expand_as(ref.depth_gt)
+    for kind, b in batches.items():
+        assert torch.equal(b.images, ref.images) and torch.equal(b.depth_gt, ref.depth_gt), kind
+        assert b.depth_target.shape == ref.depth_gt.shape
+        sums = b.depth_target.sum(dim=2)
+        assert torch.allclose(sums[ref.depth_valid], torch.ones(()), atol=1e-5) and (sums[~ref.depth_valid] == 0).all()
+    assert torch.equal(batches["count"].depth_target, ref.depth_gt)
+    for kind in ("majority", "random"):                             # one-hot where there are points
+        t = batches[kind].depth_target
+        assert ((t == 0) | (t == 1)).all() and (t[valid] == 1).sum() == ref.depth_valid.sum()
+        # the chosen bin holds points
+        assert (ref.depth_gt[t == 1] > 0).all()
+    majority = batches["majority"].depth_target
+    assert (ref.depth_gt[majority == 1] >= ref.depth_gt.max(dim=2, keepdim=True).values.expand_as(majority)[majority == 1]).all()
+
+
+def test_soft_label_distillation_is_the_bce_against_the_teachers_probabilities(smoke_world, smoke_teacher, tmp_path):
+    import torch.nn.functional as F
+
+    from dualcross.config import load
+    from dualcross.train.objective import freeze_teacher, teacher_term
+    from dualcross.train.run import prepare
+    params = load(smoke_world.params)
+    setup, _ = prepare(params, "dualcross_soft_label", smoke_teacher.shift, smoke_world.splits, smoke_world.cache,
+                       tmp_path / "run", smoke_teacher.run_dir, seed=0)
+    assert setup.distill == "logits"
+    from dualcross.train.data import stream
+    batch = next(stream(setup.source, 2, 0, 0, 0))
+    teacher = freeze_teacher(setup.teacher)
+    out = setup.model.network(batch)
+    with torch.no_grad():
+        t = teacher(batch)
+    want = F.binary_cross_entropy_with_logits(out.logits.float(), torch.sigmoid(t.logits.float()))
+    assert torch.allclose(teacher_term(out, teacher, batch, "logits"), want)
+    assert not torch.allclose(teacher_term(out, teacher, batch, "feature"), want)
+
+
+@pytest.mark.parametrize("method", ["dualcross_dp_softmax", "dualcross_soft_label"])
+def test_the_ablation_variants_train_a_step(smoke_world, smoke_teacher, tmp_path, method):
+    from dualcross.config import load
+    from dualcross.train.loop import train
+    from dualcross.train.run import prepare
+    params = load(smoke_world.params)
+    setup, _ = prepare(params, method, smoke_teacher.shift, smoke_world.splits, smoke_world.cache, tmp_path / "run",
+                       smoke_teacher.run_dir, seed=0)
+
+    class Log:
+        def resume(self, step):
+            pass
+
+        def log_step(self, step, values):
+            self.values = values
+    log = Log()
+    result = train(setup, log, stop_after=1)
+    assert result.steps == 1 and {"L_GT", "L_T", "L_dp", "L_D1", "L_D2"} <= set(log.values)
+    assert all(math.isfinite(v) for v in log.values.values())

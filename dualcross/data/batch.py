@@ -24,6 +24,8 @@ class Batch:
     lidar_paint:  (B, N, 3, H, W) float32 or None, ego-frame (x, y, z) / 50 m of the LiDAR point
                   nearest the camera in each augmented pixel, 0 where none (input-fusion teacher)
     tokens:       list of B sample tokens
+    depth_target: (B, N, D, fH, fW) float32 or None: the student's L_dp target when a method asks
+                  for another distribution than depth_gt's (the depth-GT ablation); None: depth_gt
     """
 
     images: torch.Tensor
@@ -38,6 +40,7 @@ class Batch:
     domain: torch.Tensor
     lidar_paint: torch.Tensor | None
     tokens: list[str]
+    depth_target: torch.Tensor | None = None
 
     def to(self, device: torch.device | str, non_blocking: bool = False) -> "Batch":
         moved = {}

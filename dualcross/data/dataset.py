@@ -39,6 +39,10 @@ class DatasetOptions:
     with_paint: bool = False              # LiDAR (x, y, z) painted into pixels (input-fusion teacher)
     reference_focal: dict | None = None   # channel -> fitted focal (px) of the source, for FoV matching
     legacy_images: Path | None = None     # benchmark only: decode JPEGs from this data root (module doc)
+    depth_target: str | None = None       # also the L_dp target as this distribution (count, majority,
+                                          # random, softmax, uniform): the depth-GT ablation; its random
+                                          # draws come from a generator of their own, so depth_gt and the
+                                          # augmentation are those of the dataset without it
 
 
 class DriveDataset(Dataset):
@@ -86,7 +90,9 @@ class DriveDataset(Dataset):
         n_use = self.cfg.augment.ncams_train if self.opts.train else len(cams)
         chosen = sorted(rng.choice(len(cams), size=n_use, replace=False)) if n_use < len(cams) else range(len(cams))
         out = {k: [] for k in ("images", "intrinsics", "ego_T_cam", "post_rot", "post_tran", "depth_gt",
-                               "depth_valid", "lidar_paint")}
+                               "depth_valid", "lidar_paint", "depth_target")}
+        target_rng = (np.random.default_rng([self.opts.seed, self.opts.domain, self.epoch, index, 1])
+                      if self.opts.depth_target is not None else None)
         for c in chosen:
             cam = cams[c]
             aug = draw_aug(cam["width"], cam["height"], self.cfg.final_dim, self.cfg.augment, self.opts.train,
@@ -104,6 +110,9 @@ class DriveDataset(Dataset):
             out["post_tran"].append(post_tran)
             out["depth_gt"].append(dist)
             out["depth_valid"].append(valid)
+            if target_rng is not None:
+                out["depth_target"].append(depth_distribution(uvd, aug.A, self.cfg.final_dim, self.grid.stride,
+                                                              self.grid.dbound, self.opts.depth_target, target_rng)[0])
             if self.opts.with_paint:
                 out["lidar_paint"].append(self._paint(uvd, aug.A, cam))
         sample = {k: np.stack(v).astype(np.float32 if k != "depth_valid" else bool) for k, v in out.items() if v}
@@ -136,7 +145,8 @@ def collate(samples: list[dict]) -> Batch:
                  depth_valid=stack("depth_valid"), bev=stack("bev"), bev_valid=stack("bev_valid"),
                  domain=torch.tensor([s["domain"] for s in samples], dtype=torch.int64),
                  lidar_paint=stack("lidar_paint") if "lidar_paint" in samples[0] else None,
-                 tokens=[s["token"] for s in samples])
+                 tokens=[s["token"] for s in samples],
+                 depth_target=stack("depth_target") if "depth_target" in samples[0] else None)
 
 
 def reference_focal(cache: Cache, sample_ids: list[int], final_dim) -> dict:

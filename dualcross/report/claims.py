@@ -139,12 +139,19 @@ def evaluate_claims(lookup: Lookup, context: dict) -> list[dict]:
                    "note": "only the depth-supervision half is tested; mid-layer alignment (final only vs mid + "
                            "final) needs the alignment-place ablation, not run yet"})
 
-    claims.append(not_run("C5", "The point-number distribution is the best depth ground truth (against majority, "
-                          "random, softmax)", "the depth-supervision table, upper block: depth ground-truth signal",
-                          "the depth-GT signal ablation rows"))
-    claims.append(not_run("C6", "Feature supervision from the teacher beats soft labels (distilled logits)",
-                          "the depth-supervision table, lower block: LiDAR-Teacher supervision signal",
-                          "the teacher-supervision ablation rows"))
+    c5 = [paired(lookup, "day2night", cls, "dualcross", f"dualcross_dp_{kind}") for kind in ("majority", "random", "softmax")
+          for cls in classes_of("day2night")]
+    claims.append({"id": "C5", "statement": "The point-number distribution is the best depth ground truth for L_dp "
+                   "(DualCross against its majority, random-point and softmax variants, day→night)",
+                   "paper_table": "the depth-supervision table, upper block: depth ground-truth signal",
+                   "comparisons": c5, "verdict": combine([c["verdict"] for c in c5]),
+                   "note": "the variants change the student's L_dp target only; the LiDAR teacher keeps the "
+                           "point-number input (tables: depth_supervision)"})
+    c6 = [paired(lookup, "day2night", cls, "dualcross", "dualcross_soft_label") for cls in classes_of("day2night")]
+    claims.append({"id": "C6", "statement": "Feature supervision from the teacher beats soft labels (distilled "
+                   "BEV logits), day→night", "paper_table": "the depth-supervision table, lower block: "
+                   "LiDAR-Teacher supervision signal", "comparisons": c6,
+                   "verdict": combine([c["verdict"] for c in c6]), "note": "tables: teacher_supervision"})
     claims.append(not_run("C7", "Denser LiDAR (more aggregated sweeps) helps the student",
                           "the figure of the LiDAR-sweep ablation",
                           "the LiDAR-density runs (1-5 sweeps)"))

@@ -62,6 +62,8 @@ TITLES = {
     "mixed_domain": "Mixed domain gap, Boston → Singapore — paper: Table 5",
     "ablation_modules": "Component ablation, Day → Night, vehicle — paper: Table 4",
     "naive_lidar_supervision": "Naive LiDAR supervision on the other shifts, vehicle — paper: appendix",
+    "depth_supervision": "Depth ground-truth signal for L_dp, Day → Night — paper: appendix, depth supervision",
+    "teacher_supervision": "LiDAR-teacher supervision signal, Day → Night — paper: appendix, depth supervision",
 }
 # paper table id -> {paper row id: our method id}
 TABLE_ROWS = {
@@ -74,7 +76,14 @@ TABLE_ROWS = {
                          "baseline_wa_ad": "vanilla_da", "baseline_wa_ad_ls": "depth_supv_da",
                          "baseline_wa_ad_ls_lt": "dualcross"},
     "naive_lidar_supervision": {"lss": "lss", "naive_lidar_supv": "lss_dp", "dualcross": "dualcross"},
+    "depth_supervision": {"no_lidar": "vanilla_da", "majority_voting": "dualcross_dp_majority",
+                          "random_selection": "dualcross_dp_random", "softmax_distribution": "dualcross_dp_softmax",
+                          "point_number_distribution": "dualcross"},
+    "teacher_supervision": {"no_lidar_teacher": "depth_supv_da", "soft_label": "dualcross_soft_label",
+                            "feature_supervision": "dualcross"},
 }
+# day2night tables of method variants, rendered like the shift tables (rows: the mapping above)
+VARIANT_TABLES = ("depth_supervision", "teacher_supervision")
 # tables with printed differences to their first row: (table id, the baseline row's paper method id)
 DIFF_TABLES = {"ablation_modules": "baseline", "naive_lidar_supervision": "lss"}
 # rows of ours the paper's shift tables lack
@@ -88,6 +97,8 @@ METHOD_LABELS = {
     "monolayout": "MonoLayout", "oft": "OFT", "lss": "LSS", "wide_aug": "Wide-range Aug.",
     "vanilla_da": "Vanilla DA", "depth_supv_da": "Depth-Supv DA", "input_fusion_teacher": "Input-fusion Teacher",
     "dualcross": "DualCross", "progressive_da": "Progressive DA", "lss_dp": "LSS + L_dp",
+    "dualcross_dp_majority": "DualCross, L_dp majority", "dualcross_dp_random": "DualCross, L_dp random point",
+    "dualcross_dp_softmax": "DualCross, L_dp softmax", "dualcross_soft_label": "DualCross, soft labels",
     "bn_adapt": "BN adaptation only",
     "target_supervised": "Target-supervised", "lidar_teacher_on_target": "LiDAR teacher on target",
 }
@@ -246,11 +257,21 @@ def why_missing(method: str, shift: str, context: dict, lookup: "Lookup | None" 
     from dualcross.train.methods import METHODS
     if method not in METHODS:
         return Cell(f"not implemented: no `{method}` in `dualcross.train.methods` yet", "not_implemented")
-    if shift not in context["shifts"]:
-        return Cell(f"not configured: add `{shift}` to `shifts` in params.yaml, then `dvc repro`", "not_configured")
-    if method not in context["methods"]:
-        return Cell(f"not configured: add `{method}` to `methods` in params.yaml, then `dvc repro`",
-                    "not_configured")
+    configured = {tuple(p) for p in context.get("configured", ())}
+    if (shift, method) not in configured:       # no chosen table runs it (dualcross.tables)
+        from dualcross.tables import TABLES
+        owners = [t for t, runs in TABLES.items() if t != "main" and shift in (runs.shifts or ())
+                  and method in (runs.methods or ())]
+        if owners and method not in context["methods"]:
+            chosen = ",".join(list(context.get("tables", ["main"])) + owners[:1])
+            return Cell(f"not chosen: the table `{owners[0]}` runs it: "
+                        f"`python -m dualcross.tables exp-run -S 'tables=[{chosen}]'`", "not_configured")
+        if shift not in context["shifts"]:
+            return Cell(f"not configured: add `{shift}` to `shifts` in params.yaml, then `dvc repro`",
+                        "not_configured")
+        if method not in context["methods"]:
+            return Cell(f"not configured: add `{method}` to `methods` in params.yaml, then `dvc repro`",
+                        "not_configured")
     ran = lookup.ran_seeds(shift, method) if lookup is not None else set()
     missing = [s for s in context["seeds"] if s not in ran]
     if not missing:      # it ran, but its metrics have no value for this class
@@ -300,7 +321,7 @@ def table_section(table: PaperTable, lookup: "Lookup", records: list[dict], shif
     """A paper table with this pipeline's columns beside the paper's."""
     cols = [c for c in table.columns if c.metric == "iou"]
     title = TITLES.get(table.id, table.id)
-    if shift not in context["shifts"]:
+    if shift not in context["shifts"] and not any(s == shift for s, _ in context.get("configured", ())):
         intro = (f"Not configured: add `{shift}` to `shifts` in params.yaml, then `dvc repro`. "
                  f"The paper's target-val IoU %:")
         header = ("method",) + tuple(f"{c.label}: paper" for c in cols)
@@ -405,7 +426,7 @@ INTRO = (
     "The claims these numbers test are in `reports/claims.md`.",
     "Empty cells of this pipeline say why and what fills them: **not implemented**: no such method in "
     "`dualcross.train.methods` yet; **not configured**: the method or shift is not in `methods` / `shifts` of "
-    "params.yaml, add it and run `dvc repro`; **not run yet**: configured, but its evaluation's metrics file is "
+    "params.yaml, add it and run `dvc repro`; **not chosen**: an ablation table's run, built when `tables` lists that table (the cell gives the command); **not run yet**: configured, but its evaluation's metrics file is "
     "missing, the cell gives the `dvc repro evaluate@<shift>-<method>-<seed>` command. A \"—\" under \"paper\" "
     "means the paper has no such row.",
 )
@@ -427,6 +448,8 @@ def build_tables(records: list[dict], context: dict) -> Document:
     sections.append(table_section(tables["mixed_domain"], lookup, records, MIXED_SHIFT, context, extra_rows=False))
     for tid in DIFF_TABLES:
         sections.append(diff_table_section(tables[tid], lookup, records, context))
+    for tid in VARIANT_TABLES:
+        sections.append(table_section(tables[tid], lookup, records, tables[tid].shift, context, extra_rows=False))
     return Document("DualCross: this pipeline's numbers beside the paper's", INTRO, tuple(sections))
 
 

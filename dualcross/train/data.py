@@ -49,7 +49,8 @@ def load_manifest(splits_dir: Path, shift: str) -> dict:
 
 def make_dataset(cache_root: Path, domain: str, scenes: list[str], params: Params, *, train: bool,
                  label: int, seed: int, wide_aug: bool = False, with_paint: bool = False,
-                 focal: dict | None = None, legacy_images: Path | None = None) -> DriveDataset:
+                 focal: dict | None = None, legacy_images: Path | None = None,
+                 depth_target: str | None = None) -> DriveDataset:
     """The dataset of ``scenes`` of ``domain``; ``label`` is the domain label (0 source, 1 target),
     ``seed`` the training seed (augmentation draws), ``focal`` the source's fitted focal lengths
     for FoV matching (None: no matching), ``legacy_images`` see DatasetOptions."""
@@ -62,7 +63,7 @@ def make_dataset(cache_root: Path, domain: str, scenes: list[str], params: Param
         data = dataclasses.replace(data, augment=dataclasses.replace(
             data.augment, resize_lim=tuple(params.wide_aug.resize_lim)))
     options = DatasetOptions(train=train, domain=label, seed=seed, with_paint=with_paint,
-                             reference_focal=focal, legacy_images=legacy_images)
+                             reference_focal=focal, legacy_images=legacy_images, depth_target=depth_target)
     return DriveDataset(cache, ids, data, params.grid, options)
 
 

@@ -91,6 +91,7 @@ class RunSetup:
     device: torch.device = torch.device("cpu")
     dist: distributed.Dist = distributed.SINGLE
     batch_key: str = "train.student_batch_size"     # the param batch_size comes from (errors name it)
+    distill: str = "feature"        # L_T on the BEV feature (feature) or the BEV logits (logits)
 
 
 @dataclass
@@ -149,18 +150,19 @@ class StepModule(nn.Module):
     discriminators, teacher); "source" / "target" are train.alternate's two halves. Returns (loss,
     parts). The teacher is not a submodule: frozen, outside DDP's parameters and buffers."""
 
-    def __init__(self, model, teacher: LiftSplatNet | None, weights: LossWeights, pos_weight) -> None:
+    def __init__(self, model, teacher: LiftSplatNet | None, weights: LossWeights, pos_weight,
+                 distill: str = "feature") -> None:
         super().__init__()
         self.model = model
         self._teacher = (teacher,)
-        self.weights, self.pos_weight = weights, pos_weight
+        self.weights, self.pos_weight, self.distill = weights, pos_weight, distill
 
     def forward(self, source: Batch | None, target: Batch | None, part: str = "all"):
         teacher = self._teacher[0]
         if part == "all":
-            return objective(self.model, teacher, source, target, self.weights, self.pos_weight)
+            return objective(self.model, teacher, source, target, self.weights, self.pos_weight, self.distill)
         if part == "source":
-            parts = source_parts(self.model, teacher, source, self.weights, self.pos_weight)
+            parts = source_parts(self.model, teacher, source, self.weights, self.pos_weight, self.distill)
         elif part == "target":
             parts = target_parts(self.model, target, self.weights)
         else:
@@ -183,7 +185,7 @@ class DivergenceError(FloatingPointError):
 
 def step_module(setup: RunSetup) -> nn.Module:
     """The module a step calls: StepModule, in DDP on several processes."""
-    module = StepModule(setup.model, setup.teacher, setup.weights, setup.train.pos_weight)
+    module = StepModule(setup.model, setup.teacher, setup.weights, setup.train.pos_weight, setup.distill)
     return distributed.wrap(module, setup.dist, find_unused=setup.train.alternate)
 
 

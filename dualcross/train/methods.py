@@ -36,6 +36,9 @@ class Method:
     target_forward: bool = False             # a target batch through the network every step even
                                              # without a domain term (bn_adapt)
     trains_on: Literal["source", "target"] = "source"   # whose labelled train split L_GT uses
+    depth_target: str | None = None          # the L_dp target distribution when not data.depth_distribution
+                                             # (the depth-GT ablation; the teacher keeps its input)
+    distill: Literal["feature", "logits"] = "feature"   # L_T on the BEV feature or on the BEV logits
     description: str = ""
 
     @property
@@ -93,6 +96,18 @@ METHODS: dict[str, Method] = {m.name: m for m in (
     Method("dualcross", "student", "student", _DA | {"dp", "T"}, teacher="lidar_teacher",
            wide_aug=True, progressive=True,
            description="DualCross: L_GT + L_T + L_dp + L_D1 + L_D2, progressive on mixed shifts."),
+    # The depth-GT ablation (paper appendix, depth supervision table): DualCross with another L_dp
+    # target; the LiDAR teacher (and its input on the student's batches) keeps data.depth_distribution.
+    *(Method(f"dualcross_dp_{kind}", "student", "student", _DA | {"dp", "T"}, teacher="lidar_teacher",
+             wide_aug=True, progressive=True, depth_target=kind,
+             description=f"DualCross with the {label} as L_dp target (the teacher's input unchanged)")
+      for kind, label in (("majority", "majority-voted depth bin"), ("random", "bin of a randomly selected point"),
+                          ("softmax", "softmax of the point numbers"))),
+    # The teacher-signal ablation: soft labels (the teacher's BEV probabilities) instead of features.
+    Method("dualcross_soft_label", "student", "student", _DA | {"dp", "T"}, teacher="lidar_teacher",
+           wide_aug=True, progressive=True, distill="logits",
+           description="DualCross distilling the teacher's BEV logits (soft labels: BCE against its "
+                       "probabilities) instead of its BEV feature"),
     Method("bn_adapt", "student", "student", wide_aug=True, target_forward=True,
            description="Control: Wide-range Aug. + target batches through the network in train mode "
                        "(BatchNorm statistics adapt), no domain loss."),

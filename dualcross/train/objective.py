@@ -22,6 +22,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from dualcross.data.batch import Batch
@@ -101,18 +102,26 @@ def gt_term(output: NetOutput, batch: Batch, pos_weight: Sequence[float]) -> tor
     return bev_bce(output.logits.float(), batch.bev, batch.bev_valid, pos_weight)
 
 
-def teacher_term(output: NetOutput, teacher: LiftSplatNet, batch: Batch) -> torch.Tensor:
-    """L_T against the frozen teacher run on the same (source) batch."""
+def teacher_term(output: NetOutput, teacher: LiftSplatNet, batch: Batch, distill: str = "feature") -> torch.Tensor:
+    """L_T against the frozen teacher run on the same (source) batch: the L2 distance of the BEV
+    decoder features (``feature``, the paper's), or soft-label supervision (``logits``, the
+    teacher-signal ablation): the BCE of the student's BEV logits against the teacher's
+    probabilities, mean over cells and classes."""
     assert not teacher.training and not any(p.requires_grad for p in teacher.parameters()), \
         "the teacher must be frozen (freeze_teacher) before distilling"
     with torch.no_grad():
-        target = teacher(batch).bev_feature
-    return feature_l2(output.bev_feature.float(), target.float())
+        out = teacher(batch)
+    if distill == "logits":
+        return F.binary_cross_entropy_with_logits(output.logits.float(), torch.sigmoid(out.logits.float()))
+    return feature_l2(output.bev_feature.float(), out.bev_feature.float())
 
 
 def depth_term(output: NetOutput, batch: Batch) -> torch.Tensor:
+    """L_dp against the batch's LiDAR distribution (``depth_target`` where a method asks for another
+    one than depth_gt's, the depth-GT ablation)."""
     members = output.member_depth_logits()
-    return sum(depth_ce(d.float(), batch.depth_gt, batch.depth_valid) for d in members) / len(members)
+    target = batch.depth_gt if batch.depth_target is None else batch.depth_target
+    return sum(depth_ce(d.float(), target, batch.depth_valid) for d in members) / len(members)
 
 
 def domain_term(heads: DomainHeads, name: str, output: NetOutput, domain: int) -> torch.Tensor:
@@ -131,14 +140,14 @@ def freeze_teacher(teacher: LiftSplatNet) -> LiftSplatNet:
 # --------------------------------------------------------------------------------------------
 
 def source_parts(model: TrainedModel, teacher: LiftSplatNet | None, batch: Batch, weights: LossWeights,
-                 pos_weight: Sequence[float]) -> dict[str, torch.Tensor]:
+                 pos_weight: Sequence[float], distill: str = "feature") -> dict[str, torch.Tensor]:
     """Unweighted terms on a source batch: L_GT, and L_T, L_dp, the source halves of L_D1/L_D2
     where their weight is > 0."""
     output = model.network(batch)
     parts = {"L_GT": gt_term(output, batch, pos_weight)}
     if weights.T > 0:
         assert teacher is not None, "lambda_T > 0 needs a teacher"
-        parts["L_T"] = teacher_term(output, teacher, batch)
+        parts["L_T"] = teacher_term(output, teacher, batch, distill)
     if weights.dp > 0:
         parts["L_dp"] = depth_term(output, batch)
     for name in ("D1", "D2"):
@@ -176,11 +185,12 @@ def adapt_statistics(model: TrainedModel, batch: Batch) -> None:
 
 
 def objective(model: TrainedModel, teacher: LiftSplatNet | None, source: Batch, target: Batch | None,
-              weights: LossWeights, pos_weight: Sequence[float]) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+              weights: LossWeights, pos_weight: Sequence[float],
+              distill: str = "feature") -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
     """The loss of one step (one source and, when a D term is on, one target batch) and every
     unweighted part, ``parts["loss"]`` being the weighted sum. A target batch without a D term
     only adapts the BatchNorm statistics (adapt_statistics)."""
-    parts = source_parts(model, teacher, source, weights, pos_weight)
+    parts = source_parts(model, teacher, source, weights, pos_weight, distill)
     if weights.uses_target:
         assert target is not None, "lambda_D1 / lambda_D2 > 0 need a target batch"
         parts = add_parts(parts, target_parts(model, target, weights))

@@ -183,7 +183,8 @@ def prepare(params: Params, method_name: str, shift: str, splits_dir: Path, cach
                               label=1, seed=seed, wide_aug=method.wide_aug, focal=focal)
     else:
         source = make_dataset(cache_root, manifest["source"], manifest["source_train"], params, train=True,
-                              label=0, seed=seed, wide_aug=method.wide_aug, with_paint=method.needs_paint)
+                              label=0, seed=seed, wide_aug=method.wide_aug, with_paint=method.needs_paint,
+                              depth_target=method.depth_target)
     phases = _phases(method, manifest, params, cache_root, focal, seed)
     batch_size = params.train.teacher_batch_size if method.kind == "teacher" else params.train.student_batch_size
     out_dir = Path(out_dir)
@@ -195,7 +196,7 @@ def prepare(params: Params, method_name: str, shift: str, splits_dir: Path, cach
                      fingerprint=run_fp, desc=f"{method.name} {shift} seed {seed}",
                      autocast=runtime.autocast, target_forward=method.uses_target, device=runtime.device,
                      dist=dist, batch_key="train.teacher_batch_size" if method.kind == "teacher"
-                     else "train.student_batch_size")
+                     else "train.student_batch_size", distill=method.distill)
     info = {"method": method.name, "kind": method.kind, "network": method.network, "shift": shift,
             "source": manifest["source"], "target": manifest["target"], "trains_on": method.trains_on,
             "phases": [{"name": p.name, "steps": p.steps} for p in phases],

@@ -1,0 +1,118 @@
+"""The `tables` param: the union of the chosen tables' runs, each once; the teachers the chosen
+students need; runs.yaml kept in step with params.yaml (sync, the params stage's check, exp-run's
+-S edits); dvc.yaml's stages are exactly the runs."""
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+
+import pytest
+import yaml
+
+from dualcross.tables import (TablesError, apply_overrides, check, expand, render, runs, runs_of_params, sync,
+                              _sets)
+from tests.conftest import REPO
+
+SHIFTS = ["day2night", "dry2rain", "boston2singapore", "nuscenes2lyft"]
+METHODS = ["lss", "lss_dp", "wide_aug", "vanilla_da", "progressive_da", "depth_supv_da", "input_fusion_teacher",
+           "dualcross", "bn_adapt", "target_supervised", "lidar_teacher_on_target"]
+
+
+def test_main_is_every_method_on_every_shift_and_seed_with_the_stage_names_of_the_matrix():
+    r = runs(["main"], SHIFTS, METHODS, [0, 1, 2])
+    assert list(r["student"]) == [f"{s}-{m}-{k}" for s in SHIFTS for m in METHODS for k in (0, 1, 2)]
+    assert r["evaluate"].keys() == r["student"].keys()
+    assert set(r["teacher"]) == {f"{s}-{t}-{k}" for s in SHIFTS for t in ("lidar_teacher", "input_fusion")
+                                 for k in (0, 1, 2)}
+    assert r["student"]["day2night-dualcross-1"]["teacher"] == "data/teacher/day2night-lidar_teacher-1"
+    assert r["student"]["dry2rain-input_fusion_teacher-0"]["teacher"] == "data/teacher/dry2rain-input_fusion-0"
+    assert r["student"]["nuscenes2lyft-lidar_teacher_on_target-2"]["teacher"] == \
+        "data/teacher/nuscenes2lyft-lidar_teacher-2"
+    assert r["student"]["day2night-lss-0"]["teacher"] == "data/splits/day2night.json"
+
+
+def test_only_the_teachers_the_chosen_students_need_are_trained():
+    r = runs(["main"], ["day2night"], ["lss", "vanilla_da"], [0])
+    assert r["teacher"] == {}
+    r = runs(["main"], ["day2night"], ["lss", "dualcross"], [0, 1])
+    assert list(r["teacher"]) == ["day2night-lidar_teacher-0", "day2night-lidar_teacher-1"]
+
+
+def test_tables_share_runs_and_nothing_is_trained_twice():
+    main = runs(["main"], SHIFTS, METHODS, [0, 1, 2])
+    both = runs(["main", "ablation_modules", "naive_lidar_supervision", "mixed_domain"], SHIFTS, METHODS, [0, 1, 2])
+    assert both == main                                    # the ablations' rows are main runs here
+    alone = runs(["ablation_modules"], SHIFTS, METHODS, [0, 1, 2])
+    assert {k.rsplit("-", 1)[0] for k in alone["student"]} == {
+        f"day2night-{m}" for m in ("lss", "lss_dp", "wide_aug", "vanilla_da", "depth_supv_da", "dualcross")}
+    assert list(alone["teacher"]) == [f"day2night-lidar_teacher-{k}" for k in (0, 1, 2)]
+    pairs = ({("day2night", m) for m in ("lss", "lss_dp", "wide_aug", "vanilla_da", "depth_supv_da", "dualcross",
+                                         "dualcross_dp_majority", "dualcross_dp_random", "dualcross_dp_softmax",
+                                         "dualcross_soft_label")}
+             | {(s, m) for s in ("boston2singapore", "dry2rain", "nuscenes2lyft") for m in ("lss", "lss_dp", "dualcross")}
+             | {("boston2singapore", m) for m in ("lss", "vanilla_da", "progressive_da", "dualcross")})
+    assert {k.rsplit("-", 1)[0] for k in runs(["all"], ["day2night"], ["lss"], [0])["student"]} == {
+        f"{s}-{m}" for s, m in pairs}
+
+
+def test_unknown_and_planned_tables_are_refused_by_the_params_check(tmp_path):
+    from dualcross.config import ConfigError, load
+    assert expand(["all"]) == ["main", "ablation_modules", "naive_lidar_supervision", "mixed_domain",
+                               "depth_supervision", "teacher_supervision"]
+    with pytest.raises(TablesError, match="'complexity' is not built yet: it needs OFT"):
+        expand(["complexity"])
+    raw = yaml.safe_load((REPO / "params.yaml").read_text())
+    raw["tables"] = ["main", "mian"]
+    path = tmp_path / "params.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    with pytest.raises(ConfigError) as err:
+        load(path)
+    assert any("tables: 'mian' is not a table; known: all, main" in p for p in err.value.problems)
+
+
+def test_a_stale_runs_file_is_refused_with_the_command_that_syncs_it(tmp_path):
+    raw = yaml.safe_load((REPO / "params.yaml").read_text())
+    params, runs_file = tmp_path / "params.yaml", tmp_path / "runs.yaml"
+    params.write_text(yaml.safe_dump(raw))
+    with pytest.raises(TablesError, match="is missing: run `python -m dualcross.tables sync`"):
+        check(raw, runs_file)
+    assert sync(params, runs_file) is True and sync(params, runs_file) is False
+    check(raw, runs_file)
+    raw["seeds"] = [0]
+    with pytest.raises(TablesError, match="does not match params.yaml's tables, shifts, methods, seeds.*exp-run"):
+        check(raw, runs_file)
+
+
+def test_exp_run_applies_the_set_params_as_dvc_does():
+    raw = yaml.safe_load((REPO / "params.yaml").read_text())
+    args = ["-S", "tables=[ablation_modules]", "--set-param=seeds=[0]", "-Slambda_T=0.5", "--queue",
+            "-S", "params.yaml:profiles.default.train.lr=1e-3", "-S", "other.yaml:x=1"]
+    assert _sets(args) == ["tables=[ablation_modules]", "seeds=[0]", "lambda_T=0.5",
+                           "params.yaml:profiles.default.train.lr=1e-3", "other.yaml:x=1"]
+    out = apply_overrides(raw, _sets(args))
+    assert out["tables"] == ["ablation_modules"] and out["seeds"] == [0] and out["lambda_T"] == 0.5
+    assert out["profiles"]["default"]["train"]["lr"] == 1e-3 and "x" not in out
+    assert raw["seeds"] == [0, 1, 2]                         # the loaded tree is not touched
+    assert len(runs_of_params(out)["student"]) == 6
+
+
+def test_dvc_yaml_stages_are_exactly_the_runs_of_the_committed_runs_file(tmp_path):
+    raw = yaml.safe_load((REPO / "params.yaml").read_text())
+    assert (REPO / "runs.yaml").read_text() == render(runs_of_params(raw)), "run python -m dualcross.tables sync"
+    root = tmp_path / "repo"
+    root.mkdir()
+    for name in ("dvc.yaml", "params.yaml"):
+        shutil.copy(REPO / name, root / name)
+    raw["tables"], raw["seeds"] = ["ablation_modules"], [0, 1]
+    (root / "params.yaml").write_text(yaml.safe_dump(raw))
+    sync(root / "params.yaml", root / "runs.yaml")
+    subprocess.run(["git", "init", "-q"], cwd=root, check=True)
+    subprocess.run([sys.executable, "-m", "dvc", "init", "-q"], cwd=root, check=True)
+    out = subprocess.run([sys.executable, "-m", "dvc", "stage", "list", "--name-only"], cwd=root, check=True,
+                         capture_output=True, text=True).stdout.split()
+    want = runs_of_params(raw)
+    assert sorted(s for s in out if "@" in s) == sorted(
+        [f"teacher@{k}" for k in want["teacher"]] + [f"student@{k}" for k in want["student"]]
+        + [f"evaluate@{k}" for k in want["evaluate"]])
+    assert len(want["student"]) == 12 and len(want["teacher"]) == 2
