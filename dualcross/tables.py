@@ -10,6 +10,7 @@ table                       runs
 ==========================  =========================================================================
 main                        every method of ``methods`` on every shift of ``shifts`` (the shift tables,
                             the domain-gap blocks, the claims)
+baselines                   oft on every shift of ``shifts`` (its rows of the shift tables)
 ablation_modules            day2night: lss, lss_dp, wide_aug, vanilla_da, depth_supv_da, dualcross
 naive_lidar_supervision     boston2singapore, dry2rain, nuscenes2lyft: lss, lss_dp, dualcross
 mixed_domain                boston2singapore: lss, vanilla_da, progressive_da, dualcross
@@ -61,6 +62,7 @@ class TableRuns:
 
 TABLES: dict[str, TableRuns] = {
     "main": TableRuns(None, None, "the shift tables: every method of `methods` on every shift of `shifts`"),
+    "baselines": TableRuns(None, ("oft",), "the shift tables' other BEV baselines (OFT) on every shift of `shifts`"),
     "ablation_modules": TableRuns(("day2night",), ("lss", "lss_dp", "wide_aug", "vanilla_da", "depth_supv_da",
                                                    "dualcross"), "component ablation, day→night"),
     "naive_lidar_supervision": TableRuns(("boston2singapore", "dry2rain", "nuscenes2lyft"),
@@ -75,7 +77,8 @@ TABLES: dict[str, TableRuns] = {
 }
 # tables of the paper whose runs are not built yet, and what they need
 PLANNED: dict[str, str] = {
-    "complexity": "OFT and a timing stage (FPS is a timing, never a DVC output)",
+    "complexity": "a timing stage (FPS is a timing, never a DVC output; the parameter counts are in metrics)",
+    "monolayout": "the MonoLayout network (per-camera encoder / layout decoder, adversarial layout prior)",
     "different_domain_gaps": "the alignment-place rows (final only, mid + final) on day→night and dry→rain",
     "scale_fov": "FoV matching as a per-method choice (today it applies to every method)",
     "separate_tasks": "depth-CEE rows and a segmentation student on a frozen depth network",

@@ -47,7 +47,7 @@ def test_tables_share_runs_and_nothing_is_trained_twice():
     assert {k.rsplit("-", 1)[0] for k in alone["student"]} == {
         f"day2night-{m}" for m in ("lss", "lss_dp", "wide_aug", "vanilla_da", "depth_supv_da", "dualcross")}
     assert list(alone["teacher"]) == [f"day2night-lidar_teacher-{k}" for k in (0, 1, 2)]
-    pairs = ({("day2night", m) for m in ("lss", "lss_dp", "wide_aug", "vanilla_da", "depth_supv_da", "dualcross",
+    pairs = ({("day2night", m) for m in ("oft", "lss", "lss_dp", "wide_aug", "vanilla_da", "depth_supv_da", "dualcross",
                                          "dualcross_dp_majority", "dualcross_dp_random", "dualcross_dp_softmax",
                                          "dualcross_soft_label")}
              | {(s, m) for s in ("boston2singapore", "dry2rain", "nuscenes2lyft") for m in ("lss", "lss_dp", "dualcross")}
@@ -58,9 +58,9 @@ def test_tables_share_runs_and_nothing_is_trained_twice():
 
 def test_unknown_and_planned_tables_are_refused_by_the_params_check(tmp_path):
     from dualcross.config import ConfigError, load
-    assert expand(["all"]) == ["main", "ablation_modules", "naive_lidar_supervision", "mixed_domain",
+    assert expand(["all"]) == ["main", "baselines", "ablation_modules", "naive_lidar_supervision", "mixed_domain",
                                "depth_supervision", "teacher_supervision"]
-    with pytest.raises(TablesError, match="'complexity' is not built yet: it needs OFT"):
+    with pytest.raises(TablesError, match="'complexity' is not built yet: it needs a timing stage"):
         expand(["complexity"])
     raw = yaml.safe_load((REPO / "params.yaml").read_text())
     raw["tables"] = ["main", "mian"]

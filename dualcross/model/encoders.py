@@ -154,6 +154,7 @@ class CameraEncoder(nn.Module):
         self.fusion = StrideEightFusion(widths, cfg.neck_channels)
         self.head = nn.Conv2d(cfg.neck_channels, depth_bins + cfg.context_channels, 1)
         self.in_channels = in_channels
+        self.neck_channels = cfg.neck_channels
         self.depth_bins = depth_bins
 
     def forward(self, images: torch.Tensor) -> tuple[torch.Tensor | None, torch.Tensor, torch.Tensor]:

@@ -5,6 +5,8 @@
 * lidar_teacher: the LiDAR-Teacher; camera features lifted with the LiDAR depth distribution
 * input_fusion:  the Input-fusion Teacher baseline; LiDAR (x, y, z) painted into the pixels as
                  three extra input channels, predicted depth (PointPainting-like, paper Sec. 4)
+* oft:           the OFT baseline: no depth at all, image features averaged into a voxel grid
+                 (dualcross.model.oft)
 """
 from __future__ import annotations
 
@@ -31,8 +33,11 @@ ROLES: dict[str, Role] = {
 
 def build_network(cfg: ModelConfig, grid: GridConfig, final_dim: tuple[int, int], num_classes: int,
                   role: str, cache_geometry: bool = False) -> LiftSplatNet:
-    """The LiftSplatNet of a role; ``cache_geometry`` keeps the pooling index of the last
-    calibration (useful when the rig and augmentation are fixed, e.g. evaluation)."""
+    """The LiftSplatNet of a role (OftNet for ``oft``); ``cache_geometry`` keeps the pooling index
+    of the last calibration (useful when the rig and augmentation are fixed, e.g. evaluation)."""
+    if role == "oft":
+        from dualcross.model.oft import OftNet
+        return OftNet(cfg, grid, final_dim, num_classes)
     if role not in ROLES:
         raise ValueError(f"unknown network role {role!r}; known roles: {sorted(ROLES)}")
     spec = ROLES[role]

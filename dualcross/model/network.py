@@ -160,6 +160,16 @@ class LiftSplatNet(nn.Module):
             outputs.append(NetOutput(logits, bev_feature, depth_logits, image_feature))
         return NetOutput.concatenate(outputs)
 
+    @property
+    def bev_feature_channels(self) -> int:
+        """Channels of NetOutput.bev_feature (the D1 input), over all members."""
+        return len(self.members) * self.members[0].decoder.feature_channels
+
+    @property
+    def image_feature_channels(self) -> int:
+        """Channels of NetOutput.image_feature (the D2 input), over all members."""
+        return len(self.members) * self.members[0].encoder.neck_channels
+
     def pool_index(self, batch: Batch) -> PoolIndex:
         """The BEV cell of every frustum point of the batch's cameras (cached if enabled)."""
         key = (batch.intrinsics, batch.ego_T_cam, batch.post_rot, batch.post_tran)

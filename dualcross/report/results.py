@@ -260,8 +260,8 @@ def why_missing(method: str, shift: str, context: dict, lookup: "Lookup | None" 
     configured = {tuple(p) for p in context.get("configured", ())}
     if (shift, method) not in configured:       # no chosen table runs it (dualcross.tables)
         from dualcross.tables import TABLES
-        owners = [t for t, runs in TABLES.items() if t != "main" and shift in (runs.shifts or ())
-                  and method in (runs.methods or ())]
+        owners = [t for t, runs in TABLES.items() if t != "main" and shift in (
+            runs.shifts if runs.shifts is not None else context["shifts"]) and method in (runs.methods or ())]
         if owners and method not in context["methods"]:
             chosen = ",".join(list(context.get("tables", ["main"])) + owners[:1])
             return Cell(f"not chosen: the table `{owners[0]}` runs it: "

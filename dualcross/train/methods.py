@@ -27,7 +27,7 @@ TERMS = ("T", "dp", "D1", "D2")
 class Method:
     name: str
     kind: Literal["teacher", "student", "evaluate_only"]
-    network: Literal["student", "lidar_teacher", "input_fusion"]   # the network role it trains
+    network: Literal["student", "lidar_teacher", "input_fusion", "oft"]   # the network role it trains
     terms: frozenset[str] = frozenset()      # subset of TERMS
     teacher: str | None = None               # the teacher method whose run it distils from
     wide_aug: bool = False                   # params.wide_aug.resize_lim instead of data.augment's
@@ -79,6 +79,9 @@ METHODS: dict[str, Method] = {m.name: m for m in (
            description="Input-fusion teacher: LiDAR (x, y, z) painted into the pixels as three more "
                        "input channels; source only, L_GT only."),
     Method("lss", "student", "student", description="LSS, source only, the data.augment scales."),
+    Method("oft", "student", "oft",
+           description="OFT (Roddick et al. 2018): image features averaged over each voxel's image footprint "
+                       "(integral image), every camera, height collapsed; source only (dualcross.model.oft)."),
     Method("lss_dp", "student", "student", frozenset({"dp"}),
            description="LSS + L_dp: naive LiDAR depth supervision, source only, no alignment "
                        "(the paper's Table 'LiDAR supervision' row; the data.augment scales, as LSS)."),

@@ -89,9 +89,8 @@ def build_heads(network: LiftSplatNet, cfg: ModelConfig, weights: LossWeights) -
     members' features), or None when no D term is on."""
     if not weights.uses_target:
         return None
-    members = len(network.members)
-    bev = members * network.members[0].decoder.feature_channels
-    return DomainHeads(bev, members * cfg.neck_channels, cfg.discriminator_hidden, weights)
+    return DomainHeads(network.bev_feature_channels, network.image_feature_channels, cfg.discriminator_hidden,
+                       weights)
 
 
 # --------------------------------------------------------------------------------------------
