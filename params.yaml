@@ -148,12 +148,14 @@ eval:
 # teacher evaluated with target LiDAR. The teachers (lidar_teacher, input_fusion) are trained per seed.
 # Every method weighs L_GT by 1 (the paper's Eq.; the official README used gt_lambda 0.1) and the
 # other terms by the top-level lambda_* when it uses them (0, not computed, when it does not).
-methods: [lss, lss_dp, wide_aug, vanilla_da, progressive_da, depth_supv_da, input_fusion_teacher, dualcross,
-          bn_adapt, target_supervised, lidar_teacher_on_target]
+# The ablation tables' own methods (lss_dp, progressive_da, dualcross_dp_*, dualcross_soft_label, oft)
+# come with their table (`tables` below), so the default run stays what one session can train.
+methods: [lss, wide_aug, vanilla_da, depth_supv_da, input_fusion_teacher, dualcross, bn_adapt,
+          target_supervised, lidar_teacher_on_target]
 
 # What `dvc repro` builds (dualcross/tables.py): `main` (every method above on every shift), the
-# ablation tables (ablation_modules, naive_lidar_supervision, mixed_domain), or `all`. Runs the
-# tables share are trained once. An edit of tables, seeds, shifts or methods goes through
+# other tables (baselines, lyft2nuscenes, ablation_modules, naive_lidar_supervision, mixed_domain,
+# depth_supervision, teacher_supervision), or `all`. Runs the tables share are trained once. An edit of tables, seeds, shifts or methods goes through
 # `python -m dualcross.tables exp-run -S ...` (it updates runs.yaml, then runs `dvc exp run`).
 tables: [main]
 

@@ -115,21 +115,6 @@ runs:
       method: lss
       seed: 2
       teacher: data/splits/day2night.json
-    day2night-lss_dp-0:
-      shift: day2night
-      method: lss_dp
-      seed: 0
-      teacher: data/splits/day2night.json
-    day2night-lss_dp-1:
-      shift: day2night
-      method: lss_dp
-      seed: 1
-      teacher: data/splits/day2night.json
-    day2night-lss_dp-2:
-      shift: day2night
-      method: lss_dp
-      seed: 2
-      teacher: data/splits/day2night.json
     day2night-wide_aug-0:
       shift: day2night
       method: wide_aug
@@ -158,21 +143,6 @@ runs:
     day2night-vanilla_da-2:
       shift: day2night
       method: vanilla_da
-      seed: 2
-      teacher: data/splits/day2night.json
-    day2night-progressive_da-0:
-      shift: day2night
-      method: progressive_da
-      seed: 0
-      teacher: data/splits/day2night.json
-    day2night-progressive_da-1:
-      shift: day2night
-      method: progressive_da
-      seed: 1
-      teacher: data/splits/day2night.json
-    day2night-progressive_da-2:
-      shift: day2night
-      method: progressive_da
       seed: 2
       teacher: data/splits/day2night.json
     day2night-depth_supv_da-0:
@@ -280,21 +250,6 @@ runs:
       method: lss
       seed: 2
       teacher: data/splits/dry2rain.json
-    dry2rain-lss_dp-0:
-      shift: dry2rain
-      method: lss_dp
-      seed: 0
-      teacher: data/splits/dry2rain.json
-    dry2rain-lss_dp-1:
-      shift: dry2rain
-      method: lss_dp
-      seed: 1
-      teacher: data/splits/dry2rain.json
-    dry2rain-lss_dp-2:
-      shift: dry2rain
-      method: lss_dp
-      seed: 2
-      teacher: data/splits/dry2rain.json
     dry2rain-wide_aug-0:
       shift: dry2rain
       method: wide_aug
@@ -323,21 +278,6 @@ runs:
     dry2rain-vanilla_da-2:
       shift: dry2rain
       method: vanilla_da
-      seed: 2
-      teacher: data/splits/dry2rain.json
-    dry2rain-progressive_da-0:
-      shift: dry2rain
-      method: progressive_da
-      seed: 0
-      teacher: data/splits/dry2rain.json
-    dry2rain-progressive_da-1:
-      shift: dry2rain
-      method: progressive_da
-      seed: 1
-      teacher: data/splits/dry2rain.json
-    dry2rain-progressive_da-2:
-      shift: dry2rain
-      method: progressive_da
       seed: 2
       teacher: data/splits/dry2rain.json
     dry2rain-depth_supv_da-0:
@@ -445,21 +385,6 @@ runs:
       method: lss
       seed: 2
       teacher: data/splits/boston2singapore.json
-    boston2singapore-lss_dp-0:
-      shift: boston2singapore
-      method: lss_dp
-      seed: 0
-      teacher: data/splits/boston2singapore.json
-    boston2singapore-lss_dp-1:
-      shift: boston2singapore
-      method: lss_dp
-      seed: 1
-      teacher: data/splits/boston2singapore.json
-    boston2singapore-lss_dp-2:
-      shift: boston2singapore
-      method: lss_dp
-      seed: 2
-      teacher: data/splits/boston2singapore.json
     boston2singapore-wide_aug-0:
       shift: boston2singapore
       method: wide_aug
@@ -488,21 +413,6 @@ runs:
     boston2singapore-vanilla_da-2:
       shift: boston2singapore
       method: vanilla_da
-      seed: 2
-      teacher: data/splits/boston2singapore.json
-    boston2singapore-progressive_da-0:
-      shift: boston2singapore
-      method: progressive_da
-      seed: 0
-      teacher: data/splits/boston2singapore.json
-    boston2singapore-progressive_da-1:
-      shift: boston2singapore
-      method: progressive_da
-      seed: 1
-      teacher: data/splits/boston2singapore.json
-    boston2singapore-progressive_da-2:
-      shift: boston2singapore
-      method: progressive_da
       seed: 2
       teacher: data/splits/boston2singapore.json
     boston2singapore-depth_supv_da-0:
@@ -610,21 +520,6 @@ runs:
       method: lss
       seed: 2
       teacher: data/splits/nuscenes2lyft.json
-    nuscenes2lyft-lss_dp-0:
-      shift: nuscenes2lyft
-      method: lss_dp
-      seed: 0
-      teacher: data/splits/nuscenes2lyft.json
-    nuscenes2lyft-lss_dp-1:
-      shift: nuscenes2lyft
-      method: lss_dp
-      seed: 1
-      teacher: data/splits/nuscenes2lyft.json
-    nuscenes2lyft-lss_dp-2:
-      shift: nuscenes2lyft
-      method: lss_dp
-      seed: 2
-      teacher: data/splits/nuscenes2lyft.json
     nuscenes2lyft-wide_aug-0:
       shift: nuscenes2lyft
       method: wide_aug
@@ -653,21 +548,6 @@ runs:
     nuscenes2lyft-vanilla_da-2:
       shift: nuscenes2lyft
       method: vanilla_da
-      seed: 2
-      teacher: data/splits/nuscenes2lyft.json
-    nuscenes2lyft-progressive_da-0:
-      shift: nuscenes2lyft
-      method: progressive_da
-      seed: 0
-      teacher: data/splits/nuscenes2lyft.json
-    nuscenes2lyft-progressive_da-1:
-      shift: nuscenes2lyft
-      method: progressive_da
-      seed: 1
-      teacher: data/splits/nuscenes2lyft.json
-    nuscenes2lyft-progressive_da-2:
-      shift: nuscenes2lyft
-      method: progressive_da
       seed: 2
       teacher: data/splits/nuscenes2lyft.json
     nuscenes2lyft-depth_supv_da-0:
@@ -773,18 +653,6 @@ runs:
       shift: day2night
       method: lss
       seed: 2
-    day2night-lss_dp-0:
-      shift: day2night
-      method: lss_dp
-      seed: 0
-    day2night-lss_dp-1:
-      shift: day2night
-      method: lss_dp
-      seed: 1
-    day2night-lss_dp-2:
-      shift: day2night
-      method: lss_dp
-      seed: 2
     day2night-wide_aug-0:
       shift: day2night
       method: wide_aug
@@ -808,18 +676,6 @@ runs:
     day2night-vanilla_da-2:
       shift: day2night
       method: vanilla_da
-      seed: 2
-    day2night-progressive_da-0:
-      shift: day2night
-      method: progressive_da
-      seed: 0
-    day2night-progressive_da-1:
-      shift: day2night
-      method: progressive_da
-      seed: 1
-    day2night-progressive_da-2:
-      shift: day2night
-      method: progressive_da
       seed: 2
     day2night-depth_supv_da-0:
       shift: day2night
@@ -905,18 +761,6 @@ runs:
       shift: dry2rain
       method: lss
       seed: 2
-    dry2rain-lss_dp-0:
-      shift: dry2rain
-      method: lss_dp
-      seed: 0
-    dry2rain-lss_dp-1:
-      shift: dry2rain
-      method: lss_dp
-      seed: 1
-    dry2rain-lss_dp-2:
-      shift: dry2rain
-      method: lss_dp
-      seed: 2
     dry2rain-wide_aug-0:
       shift: dry2rain
       method: wide_aug
@@ -940,18 +784,6 @@ runs:
     dry2rain-vanilla_da-2:
       shift: dry2rain
       method: vanilla_da
-      seed: 2
-    dry2rain-progressive_da-0:
-      shift: dry2rain
-      method: progressive_da
-      seed: 0
-    dry2rain-progressive_da-1:
-      shift: dry2rain
-      method: progressive_da
-      seed: 1
-    dry2rain-progressive_da-2:
-      shift: dry2rain
-      method: progressive_da
       seed: 2
     dry2rain-depth_supv_da-0:
       shift: dry2rain
@@ -1037,18 +869,6 @@ runs:
       shift: boston2singapore
       method: lss
       seed: 2
-    boston2singapore-lss_dp-0:
-      shift: boston2singapore
-      method: lss_dp
-      seed: 0
-    boston2singapore-lss_dp-1:
-      shift: boston2singapore
-      method: lss_dp
-      seed: 1
-    boston2singapore-lss_dp-2:
-      shift: boston2singapore
-      method: lss_dp
-      seed: 2
     boston2singapore-wide_aug-0:
       shift: boston2singapore
       method: wide_aug
@@ -1072,18 +892,6 @@ runs:
     boston2singapore-vanilla_da-2:
       shift: boston2singapore
       method: vanilla_da
-      seed: 2
-    boston2singapore-progressive_da-0:
-      shift: boston2singapore
-      method: progressive_da
-      seed: 0
-    boston2singapore-progressive_da-1:
-      shift: boston2singapore
-      method: progressive_da
-      seed: 1
-    boston2singapore-progressive_da-2:
-      shift: boston2singapore
-      method: progressive_da
       seed: 2
     boston2singapore-depth_supv_da-0:
       shift: boston2singapore
@@ -1169,18 +977,6 @@ runs:
       shift: nuscenes2lyft
       method: lss
       seed: 2
-    nuscenes2lyft-lss_dp-0:
-      shift: nuscenes2lyft
-      method: lss_dp
-      seed: 0
-    nuscenes2lyft-lss_dp-1:
-      shift: nuscenes2lyft
-      method: lss_dp
-      seed: 1
-    nuscenes2lyft-lss_dp-2:
-      shift: nuscenes2lyft
-      method: lss_dp
-      seed: 2
     nuscenes2lyft-wide_aug-0:
       shift: nuscenes2lyft
       method: wide_aug
@@ -1204,18 +1000,6 @@ runs:
     nuscenes2lyft-vanilla_da-2:
       shift: nuscenes2lyft
       method: vanilla_da
-      seed: 2
-    nuscenes2lyft-progressive_da-0:
-      shift: nuscenes2lyft
-      method: progressive_da
-      seed: 0
-    nuscenes2lyft-progressive_da-1:
-      shift: nuscenes2lyft
-      method: progressive_da
-      seed: 1
-    nuscenes2lyft-progressive_da-2:
-      shift: nuscenes2lyft
-      method: progressive_da
       seed: 2
     nuscenes2lyft-depth_supv_da-0:
       shift: nuscenes2lyft

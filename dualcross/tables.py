@@ -11,6 +11,8 @@ table                       runs
 main                        every method of ``methods`` on every shift of ``shifts`` (the shift tables,
                             the domain-gap blocks, the claims)
 baselines                   oft on every shift of ``shifts`` (its rows of the shift tables)
+lyft2nuscenes               lyft2nuscenes: every method of ``methods`` (outside the default ``shifts``: the
+                            default run stays what one session on a 2-core machine trains)
 ablation_modules            day2night: lss, lss_dp, wide_aug, vanilla_da, depth_supv_da, dualcross
 naive_lidar_supervision     boston2singapore, dry2rain, nuscenes2lyft: lss, lss_dp, dualcross
 mixed_domain                boston2singapore: lss, vanilla_da, progressive_da, dualcross
@@ -63,6 +65,7 @@ class TableRuns:
 TABLES: dict[str, TableRuns] = {
     "main": TableRuns(None, None, "the shift tables: every method of `methods` on every shift of `shifts`"),
     "baselines": TableRuns(None, ("oft",), "the shift tables' other BEV baselines (OFT) on every shift of `shifts`"),
+    "lyft2nuscenes": TableRuns(("lyft2nuscenes",), None, "Lyft→nuScenes (appendix): every method of `methods`"),
     "ablation_modules": TableRuns(("day2night",), ("lss", "lss_dp", "wide_aug", "vanilla_da", "depth_supv_da",
                                                    "dualcross"), "component ablation, day→night"),
     "naive_lidar_supervision": TableRuns(("boston2singapore", "dry2rain", "nuscenes2lyft"),
