@@ -42,6 +42,7 @@ stages:
       - lambda_dp
       - lambda_D1
       - lambda_D2
+      - lambda_adv
     outs:
       - data/params
 

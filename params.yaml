@@ -14,6 +14,9 @@ lambda_T: 1.0
 lambda_dp: 0.05
 lambda_D1: 0.1
 lambda_D2: 0.01
+# The MonoLayout baseline's adversarial layout prior L_adv (not a DualCross term; our choice, not
+# stated by the DualCross paper): discriminator of BEV layouts behind the gradient reversal.
+lambda_adv: 0.01
 
 # The domain shifts to build (and later train and evaluate).
 shifts: [day2night, dry2rain, boston2singapore, nuscenes2lyft]   # also: lyft2nuscenes

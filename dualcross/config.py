@@ -396,6 +396,7 @@ class Params:
     lambda_dp: float
     lambda_D1: float
     lambda_D2: float
+    lambda_adv: float               # MonoLayout's adversarial layout prior (the monolayout baseline only)
     shifts: list[str]
     source: SourceConfig
     world: WorldConfig
@@ -427,7 +428,7 @@ class Params:
             problems.append("seeds: list at least one training seed")
         elif len(set(self.seeds)) != len(self.seeds) or min(self.seeds) < 0:
             problems.append(f"seeds: expected distinct non-negative integers, got {self.seeds}")
-        for name in ("lambda_T", "lambda_dp", "lambda_D1", "lambda_D2"):
+        for name in ("lambda_T", "lambda_dp", "lambda_D1", "lambda_D2", "lambda_adv"):
             if getattr(self, name) < 0:
                 problems.append(f"{name}: a loss weight must be >= 0, got {getattr(self, name)}")
         from dualcross.data.splits import SHIFTS  # local: config must not import torch-heavy modules

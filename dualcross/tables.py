@@ -10,7 +10,7 @@ table                       runs
 ==========================  =========================================================================
 main                        every method of ``methods`` on every shift of ``shifts`` (the shift tables,
                             the domain-gap blocks, the claims)
-baselines                   oft on every shift of ``shifts`` (its rows of the shift tables)
+baselines                   monolayout, oft on every shift of ``shifts`` (their rows of the shift tables)
 lyft2nuscenes               lyft2nuscenes: every method of ``methods`` (outside the default ``shifts``: the
                             default run stays what one session on a 2-core machine trains)
 ablation_modules            day2night: lss, lss_dp, wide_aug, vanilla_da, depth_supv_da, dualcross
@@ -64,7 +64,8 @@ class TableRuns:
 
 TABLES: dict[str, TableRuns] = {
     "main": TableRuns(None, None, "the shift tables: every method of `methods` on every shift of `shifts`"),
-    "baselines": TableRuns(None, ("oft",), "the shift tables' other BEV baselines (OFT) on every shift of `shifts`"),
+    "baselines": TableRuns(None, ("monolayout", "oft"),
+                           "the shift tables' other BEV baselines (MonoLayout, OFT) on every shift of `shifts`"),
     "lyft2nuscenes": TableRuns(("lyft2nuscenes",), None, "Lyft→nuScenes (appendix): every method of `methods`"),
     "ablation_modules": TableRuns(("day2night",), ("lss", "lss_dp", "wide_aug", "vanilla_da", "depth_supv_da",
                                                    "dualcross"), "component ablation, day→night"),
@@ -81,7 +82,6 @@ TABLES: dict[str, TableRuns] = {
 # tables of the paper whose runs are not built yet, and what they need
 PLANNED: dict[str, str] = {
     "complexity": "a timing stage (FPS is a timing, never a DVC output; the parameter counts are in metrics)",
-    "monolayout": "the MonoLayout network (per-camera encoder / layout decoder, adversarial layout prior)",
     "different_domain_gaps": "the alignment-place rows (final only, mid + final) on day→night and dry→rain",
     "scale_fov": "FoV matching as a per-method choice (today it applies to every method)",
     "separate_tasks": "depth-CEE rows and a segmentation student on a frozen depth network",

@@ -17,7 +17,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from dualcross.config import Params, load
-from dualcross.data.devkit import DataError, official_nuscenes_split
+from dualcross.data.devkit import official_nuscenes_split
 from dualcross.data.sources import open_datasets
 from dualcross.data.splits import (SHIFTS, Manifest, SceneInfo, build_manifest, check_real_counts,
                                    dataset_of_domain, validate_manifest)

@@ -10,7 +10,7 @@ import torch
 from dualcross.geometry import BevGrid
 from dualcross.model.lift import frustum_to_ego
 from dualcross.model.oft import OftNet, box_means, integral_image, project
-from tests.test_model_network import CFG, FINAL_DIM, GRID, NATIVE_K, make_batch
+from tests.test_model_network import CFG, FINAL_DIM, GRID, make_batch
 
 STRIDE = 8
 

@@ -7,6 +7,8 @@
                  three extra input channels, predicted depth (PointPainting-like, paper Sec. 4)
 * oft:           the OFT baseline: no depth at all, image features averaged into a voxel grid
                  (dualcross.model.oft)
+* monolayout:    the MonoLayout baseline: a learned per-camera top-down layout, put into the ego
+                 grid with the extrinsics (dualcross.model.monolayout)
 """
 from __future__ import annotations
 
@@ -38,6 +40,9 @@ def build_network(cfg: ModelConfig, grid: GridConfig, final_dim: tuple[int, int]
     if role == "oft":
         from dualcross.model.oft import OftNet
         return OftNet(cfg, grid, final_dim, num_classes)
+    if role == "monolayout":
+        from dualcross.model.monolayout import MonoLayoutNet
+        return MonoLayoutNet(cfg, grid, final_dim, num_classes)
     if role not in ROLES:
         raise ValueError(f"unknown network role {role!r}; known roles: {sorted(ROLES)}")
     spec = ROLES[role]

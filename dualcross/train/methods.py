@@ -19,7 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-TERMS = ("T", "dp", "D1", "D2")
+TERMS = ("T", "dp", "D1", "D2", "adv")
 """Loss terms beyond L_GT; the weight of term X is the top-level param ``lambda_X``."""
 
 
@@ -27,7 +27,7 @@ TERMS = ("T", "dp", "D1", "D2")
 class Method:
     name: str
     kind: Literal["teacher", "student", "evaluate_only"]
-    network: Literal["student", "lidar_teacher", "input_fusion", "oft"]   # the network role it trains
+    network: Literal["student", "lidar_teacher", "input_fusion", "oft", "monolayout"]   # the role it trains
     terms: frozenset[str] = frozenset()      # subset of TERMS
     teacher: str | None = None               # the teacher method whose run it distils from
     wide_aug: bool = False                   # params.wide_aug.resize_lim instead of data.augment's
@@ -82,6 +82,10 @@ METHODS: dict[str, Method] = {m.name: m for m in (
     Method("oft", "student", "oft",
            description="OFT (Roddick et al. 2018): image features averaged over each voxel's image footprint "
                        "(integral image), every camera, height collapsed; source only (dualcross.model.oft)."),
+    Method("monolayout", "student", "monolayout", frozenset({"adv"}),
+           description="MonoLayout (Mani et al. 2020): a learned top-down layout per camera, put into the ego "
+                       "grid with the extrinsics, and its adversarial layout prior L_adv; source only "
+                       "(dualcross.model.monolayout)."),
     Method("lss_dp", "student", "student", frozenset({"dp"}),
            description="LSS + L_dp: naive LiDAR depth supervision, source only, no alignment "
                        "(the paper's Table 'LiDAR supervision' row; the data.augment scales, as LSS)."),

@@ -43,6 +43,7 @@ class LossWeights:
     D1: float
     D2: float
     GT: float = 1.0
+    adv: float = 0.0                # MonoLayout's adversarial layout prior (layout_term)
 
     @classmethod
     def from_dict(cls, weights: dict[str, float]) -> "LossWeights":
@@ -57,7 +58,8 @@ class DomainHeads(nn.Module):
     """The discriminators a method trains (only those with a weight > 0) behind one shared
     GradientReversal; its ``coefficient`` is set from the schedule before every step."""
 
-    def __init__(self, bev_channels: int, image_channels: int, hidden: int, weights: LossWeights) -> None:
+    def __init__(self, bev_channels: int, image_channels: int, hidden: int, weights: LossWeights,
+                 num_classes: int = 0) -> None:
         super().__init__()
         self.reversal = GradientReversal(1.0)
         self.discriminators = nn.ModuleDict()
@@ -65,6 +67,9 @@ class DomainHeads(nn.Module):
             self.discriminators["D1"] = DomainDiscriminator(bev_channels, hidden)
         if weights.D2 > 0:
             self.discriminators["D2"] = DomainDiscriminator(image_channels, hidden)
+        if weights.adv > 0:
+            from dualcross.model.monolayout import LayoutDiscriminator
+            self.discriminators["adv"] = LayoutDiscriminator(num_classes, hidden)
 
     def set_coefficient(self, coefficient: float) -> None:
         self.reversal.coefficient = float(coefficient)
@@ -87,10 +92,10 @@ class TrainedModel(nn.Module):
 def build_heads(network: LiftSplatNet, cfg: ModelConfig, weights: LossWeights) -> DomainHeads | None:
     """Domain heads sized for ``network``'s features (a per-class network concatenates its
     members' features), or None when no D term is on."""
-    if not weights.uses_target:
+    if not weights.uses_target and weights.adv == 0:
         return None
     return DomainHeads(network.bev_feature_channels, network.image_feature_channels, cfg.discriminator_hidden,
-                       weights)
+                       weights, network.num_classes)
 
 
 # --------------------------------------------------------------------------------------------
@@ -128,6 +133,19 @@ def domain_term(heads: DomainHeads, name: str, output: NetOutput, domain: int) -
     return domain_bce(logits.float(), domain)
 
 
+def layout_term(heads: DomainHeads, output: NetOutput, batch: Batch) -> torch.Tensor:
+    """MonoLayout's adversarial layout prior on a source batch: the layout discriminator's BCE on
+    the ground-truth BEV layouts (label 1) plus on the predicted probabilities behind the gradient
+    reversal (label 0), so the network learns to make layouts the discriminator takes for real.
+    Classes a sample has no label for (Lyft's road and lane) are zero on both sides."""
+    valid = batch.bev_valid[:, :, None, None].to(output.logits.dtype)
+    real = batch.bev.float() * valid.float()
+    fake = torch.sigmoid(output.logits.float()) * valid.float()
+    d = heads.discriminators["adv"]
+    return (domain_bce(d(real).flatten().float(), TARGET)
+            + domain_bce(d(heads.reversal(fake)).flatten().float(), SOURCE))
+
+
 def freeze_teacher(teacher: LiftSplatNet) -> LiftSplatNet:
     teacher.eval()
     teacher.requires_grad_(False)
@@ -152,6 +170,8 @@ def source_parts(model: TrainedModel, teacher: LiftSplatNet | None, batch: Batch
     for name in ("D1", "D2"):
         if getattr(weights, name) > 0:
             parts[f"L_{name}"] = domain_term(model.heads, name, output, SOURCE)
+    if weights.adv > 0:
+        parts["L_adv"] = layout_term(model.heads, output, batch)
     return parts
 
 
