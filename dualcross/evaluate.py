@@ -254,9 +254,14 @@ def evaluate_run(run_dir, splits_dir, cache_root, out_dir, current, stage: str =
     return metrics
 
 
-def _splits(manifest: dict, cache_root, params) -> dict:
+def _splits(manifest: dict, cache_root, params, method_name: str = "") -> dict:
+    """{split: (domain, scenes, domain label, FoV-matching focal or None)}; a method with
+    ``fov_match: False`` is evaluated without FoV matching, as it was trained."""
     from dualcross.train.data import source_focal
-    return {"target_val": (manifest["target"], manifest["target_val"], 1, source_focal(cache_root, manifest, params)),
+    from dualcross.train.methods import METHODS
+    method = METHODS.get(method_name)
+    focal = None if method is not None and method.fov_match is False else source_focal(cache_root, manifest, params)
+    return {"target_val": (manifest["target"], manifest["target_val"], 1, focal),
             "source_val": (manifest["source"], manifest["source_val"], 0, None)}
 
 
@@ -267,7 +272,7 @@ def _shard_metrics(network, manifest, cache_root, params, info, cfg, runtime, di
     from dualcross.train.data import eval_loader, make_dataset
     paint = info["network"] == "input_fusion"
     metrics, datasets = {}, {}
-    for name, (domain, scenes, label, focal) in _splits(manifest, cache_root, params).items():
+    for name, (domain, scenes, label, focal) in _splits(manifest, cache_root, params, info["method"]).items():
         if not scenes:
             metrics[name] = None
             continue

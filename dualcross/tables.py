@@ -18,6 +18,12 @@ naive_lidar_supervision     boston2singapore, dry2rain, nuscenes2lyft: lss, lss_
 mixed_domain                boston2singapore: lss, vanilla_da, progressive_da, dualcross
 depth_supervision           day2night: vanilla_da, dualcross_dp_{majority,random,softmax}, dualcross
 teacher_supervision         day2night: depth_supv_da, dualcross_soft_label, dualcross
+different_domain_gaps       day2night, dry2rain: vanilla_da, dualcross_no_dp, dualcross, dualcross_no_da,
+                            dualcross_d1
+scale_fov                   nuscenes2lyft: dualcross_no_scale_fov, dualcross_no_fov, dualcross
+complexity                  day2night: oft, lss, dualcross (parameters; FPS is a benchmark's timing)
+separate_tasks              day2night: lss, vanilla_da, depth_supv_da (depth CEE; the segmentation column
+                            on a frozen depth network is not built)
 ==========================  =========================================================================
 
 Every table runs every seed of ``seeds``. Teachers are the ones the chosen students need (a
@@ -78,13 +84,18 @@ TABLES: dict[str, TableRuns] = {
                                    "depth-GT signal for L_dp, day→night"),
     "teacher_supervision": TableRuns(("day2night",), ("depth_supv_da", "dualcross_soft_label", "dualcross"),
                                      "LiDAR-teacher signal: none, soft labels, features; day→night"),
+    "different_domain_gaps": TableRuns(("day2night", "dry2rain"), ("vanilla_da", "dualcross_no_dp", "dualcross",
+                                                                   "dualcross_no_da", "dualcross_d1"),
+                                       "supervision and alignment place, day→night against dry→rain"),
+    "scale_fov": TableRuns(("nuscenes2lyft",), ("dualcross_no_scale_fov", "dualcross_no_fov", "dualcross"),
+                           "scaling augmentation and FoV matching, nuScenes→Lyft"),
+    "complexity": TableRuns(("day2night",), ("oft", "lss", "dualcross"),
+                            "parameter counts (FPS: python -m benchmarks.complexity, a timing)"),
+    "separate_tasks": TableRuns(("day2night",), ("lss", "vanilla_da", "depth_supv_da"),
+                                "depth CEE of the DA steps (the frozen-depth segmentation column is not built)"),
 }
 # tables of the paper whose runs are not built yet, and what they need
 PLANNED: dict[str, str] = {
-    "complexity": "a timing stage (FPS is a timing, never a DVC output; the parameter counts are in metrics)",
-    "different_domain_gaps": "the alignment-place rows (final only, mid + final) on day→night and dry→rain",
-    "scale_fov": "FoV matching as a per-method choice (today it applies to every method)",
-    "separate_tasks": "depth-CEE rows and a segmentation student on a frozen depth network",
     "lidar_density": "worlds with 1-5 aggregated sweeps and their teachers and students",
     "severity_dial": "worlds at night / rain severities 0-1",
     "detection_msds": "the detection stages (dualcross.detection: head and devkit evaluation exist)",

@@ -1,5 +1,6 @@
 """OFT: a known ego point to its known pixel and feature cell (and back through the lift's
-un-projection), integral-image box means against plain slices (forward and backward), which voxels
+un-projection), voxel features against a plain loop over voxels and cameras (forward and
+backward), which voxels
 a camera sees, the voxel feature of a hot image cell, shapes, and a training step."""
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import torch
 
 from dualcross.geometry import BevGrid
 from dualcross.model.lift import frustum_to_ego
-from dualcross.model.oft import OftNet, box_means, integral_image, project
+from dualcross.model.oft import OftNet, project
 from tests.test_model_network import CFG, FINAL_DIM, GRID, make_batch
 
 STRIDE = 8
@@ -37,18 +38,35 @@ def test_a_known_ego_point_lands_on_its_known_pixel_and_feature_cell():
     np.testing.assert_allclose(back[0, 0, 0].numpy(), [col + 0.5, row + 0.5], atol=1e-9)
 
 
-def test_box_means_equal_plain_slices_forward_and_backward():
-    gen = torch.Generator().manual_seed(0)
-    features = torch.randn(3, 4, 6, 9, generator=gen, dtype=torch.float64, requires_grad=True)
-    boxes = torch.tensor([[[0, 0, 9, 6], [2, 1, 3, 2], [4, 3, 8, 6]]] * 3)   # (c0, r0, c1, r1)
-    got = box_means(integral_image(features), boxes)
-    want = torch.stack([torch.stack([features[m, :, r0:r1, c0:c1].mean(dim=(-1, -2)) for c0, r0, c1, r1 in boxes[m]], -1)
-                        for m in range(3)])
-    torch.testing.assert_close(got, want)
-    weights = torch.randn(got.shape, generator=gen, dtype=torch.float64)
-    g1, = torch.autograd.grad((got * weights).sum(), features)
-    g2, = torch.autograd.grad((want * weights).sum(), features)
-    torch.testing.assert_close(g1, g2)
+def test_voxel_features_equal_a_plain_loop_over_voxels_and_cameras_forward_and_backward():
+    from dualcross.config import GridConfig
+    grid = GridConfig(xbound=(-10.0, 10.0, 2.0), ybound=(-10.0, 10.0, 2.0), zbound=(-10.0, 10.0, 20.0),
+                      dbound=(4.0, 24.0, 2.0), stride=8)
+    torch.manual_seed(0)
+    model = OftNet(CFG, grid, FINAL_DIM, 2)
+    batch = make_batch(batch=2, cams=2)
+    fh, fw = FINAL_DIM[0] // STRIDE, FINAL_DIM[1] // STRIDE
+    context = torch.randn(4, 3, fh, fw, dtype=torch.float64, requires_grad=True)
+    got = model.voxel_features(context, batch)                                 # (B, C*Z, X, Y)
+    boxes, seen = model.voxel_boxes(batch)
+    nx, ny, nz = 10, 10, 4
+    want = torch.zeros(2, 3, nz, nx, ny, dtype=torch.float64)
+    for b in range(2):
+        for v in range(nx * ny * nz):
+            ix, rest = divmod(v, ny * nz)
+            iy, iz = divmod(rest, nz)
+            reads = [context[b * 2 + c, :, boxes[b, c, v, 1]:boxes[b, c, v, 3], boxes[b, c, v, 0]:boxes[b, c, v, 2]]
+                     .mean(dim=(-1, -2)) for c in range(2) if seen[b, c, v]]
+            if reads:
+                want[b, :, iz, ix, iy] = torch.stack(reads).mean(0)
+    want = want.flatten(1, 2)
+    assert seen.any() and not seen.all()
+    close = dict(rtol=1e-4, atol=1e-5)                                         # the op sums in float32
+    torch.testing.assert_close(got, want, **close)
+    weights = torch.randn(got.shape, dtype=torch.float64)
+    g1, = torch.autograd.grad((got * weights).sum(), context)
+    g2, = torch.autograd.grad((want * weights).sum(), context)
+    torch.testing.assert_close(g1, g2, **close)
 
 
 def net() -> OftNet:

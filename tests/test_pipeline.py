@@ -4,6 +4,7 @@ plain `dvc repro` finds nothing to do, and a teammate's clone that pulls from a 
 finds nothing to do either."""
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -124,7 +125,7 @@ def test_a_rerun_whose_output_is_unchanged_starts_nothing_downstream(pipeline):
         log = _run([sys.executable, "-m", "dualcross.runner", "-j", "2"], root, env)
         assert "runner: depth_gt done" in log                      # it re-ran (its code changed)
         assert "teacher@" not in log and "evaluate@" not in log     # the same cache: nothing below it starts
-        checked = int(log.split("runner: ", 1)[1].split(" stages to check")[0])
+        checked = int(re.search(r"runner: (\d+) stages to check", log).group(1))
         assert checked > 1 and f"{checked - 1} not started: their inputs came out unchanged" in log, log[-2000:]
         status = _run([sys.executable, "-m", "dvc", "status"], root, env)
         assert "up to date" in status, status

@@ -102,3 +102,18 @@ def test_variant_tables_and_their_claims():
     unchosen = build_tables(rs, {**context(["dualcross"]), "tables": ["main"]})
     row = {r[0].text: r for r in section(unchosen, "Depth ground-truth signal").blocks[1].rows}["Random Selection"]
     assert "not chosen" in row[1].text and "tables=[main,depth_supervision]" in row[1].text
+
+
+def test_the_domain_gaps_table_differences_are_to_the_first_row_of_each_block():
+    rs = records({("day2night", "vanilla_da"): [11.0, 12.0, 13.0], ("day2night", "dualcross_no_dp"): [13.0, 15.0, 14.0],
+                  ("day2night", "dualcross_no_da"): [7.0, 8.0, 9.0], ("day2night", "dualcross_d1"): [9.0, 10.0, 11.0],
+                  ("day2night", "dualcross"): [15.0, 16.0, 17.0]})
+    ctx = {**context(["vanilla_da", "dualcross"]), "configured": [
+        ("day2night", m) for m in ("vanilla_da", "dualcross_no_dp", "dualcross_no_da", "dualcross_d1", "dualcross")]}
+    rows = section(build_tables(rs, ctx), "Designs on Day").blocks[1].rows
+    by = {r[0].text.split(" = ")[0]: r for r in rows}
+    assert by["LiDAR Teacher Feature Supervision"][3].text == "+2.0 ± 2.5, n = 3"       # - vanilla_da
+    assert by["LiDAR Teacher Feature + Depth Supervision"][3].text.startswith("+4.0")
+    assert by["Feature Alignment at Final layer"][3].text.startswith("+2.0")           # - dualcross_no_da
+    assert by["Feature Alignment at Mid + Final layer"][3].text.startswith("+8.0")
+    assert by["Without Domain Alignment"][3].text == "—" and by["Image-only Baseline"][3].text == "—"

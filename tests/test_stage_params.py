@@ -1,7 +1,6 @@
 """The params stage: each stage kind's file changes exactly when a value it reads changes."""
 from __future__ import annotations
 
-import dataclasses
 
 import yaml
 
@@ -34,12 +33,14 @@ def test_a_profile_override_reaches_only_the_stages_that_read_it():
 
 
 def test_a_loss_weight_reaches_only_the_methods_that_use_it():
-    variants = ("dualcross_dp_majority", "dualcross_dp_random", "dualcross_dp_softmax", "dualcross_soft_label")
-    assert changed(lambda_T=0.5) == {f"objective/{m}" for m in ("dualcross", "input_fusion_teacher", *variants)}
-    assert changed(lambda_D1=0.2) == {f"objective/{m}" for m in ("vanilla_da", "progressive_da", "depth_supv_da",
-                                                                "dualcross", "input_fusion_teacher", *variants)}
-    assert changed(lambda_dp=0.1) == {f"objective/{m}" for m in ("lss_dp", "depth_supv_da", "dualcross",
-                                                                "input_fusion_teacher", *variants)}
+    from dualcross.train.methods import METHODS
+
+    def users(term: str) -> set[str]:
+        return {f"objective/{m}" for m, method in METHODS.items() if term in method.terms}
+    assert users("T") >= {"objective/dualcross", "objective/input_fusion_teacher"}
+    assert "objective/lss" not in users("T") | users("dp") | users("D1") and users("adv") == {"objective/monolayout"}
+    for term, value in (("T", 0.5), ("D1", 0.2), ("dp", 0.1), ("adv", 0.5)):
+        assert changed(**{f"lambda_{term}": value}) == users(term), term
 
 
 def test_tracking_and_the_lists_train_nothing():

@@ -49,7 +49,11 @@ def test_tables_share_runs_and_nothing_is_trained_twice():
     assert list(alone["teacher"]) == [f"day2night-lidar_teacher-{k}" for k in (0, 1, 2)]
     pairs = ({("day2night", m) for m in ("oft", "lss", "lss_dp", "wide_aug", "vanilla_da", "depth_supv_da", "dualcross",
                                          "dualcross_dp_majority", "dualcross_dp_random", "dualcross_dp_softmax",
-                                         "dualcross_soft_label")}
+                                         "dualcross_soft_label", "dualcross_no_dp", "dualcross_no_da", "dualcross_d1",
+                                         "monolayout")}
+             | {("dry2rain", m) for m in ("vanilla_da", "dualcross_no_dp", "dualcross", "dualcross_no_da", "dualcross_d1")}
+             | {("nuscenes2lyft", m) for m in ("dualcross_no_scale_fov", "dualcross_no_fov", "dualcross")}
+             | {("lyft2nuscenes", "lss")}
              | {(s, m) for s in ("boston2singapore", "dry2rain", "nuscenes2lyft") for m in ("lss", "lss_dp", "dualcross")}
              | {("boston2singapore", m) for m in ("lss", "vanilla_da", "progressive_da", "dualcross")})
     assert {k.rsplit("-", 1)[0] for k in runs(["all"], ["day2night"], ["lss"], [0])["student"]} == {
@@ -58,10 +62,11 @@ def test_tables_share_runs_and_nothing_is_trained_twice():
 
 def test_unknown_and_planned_tables_are_refused_by_the_params_check(tmp_path):
     from dualcross.config import ConfigError, load
-    assert expand(["all"]) == ["main", "baselines", "ablation_modules", "naive_lidar_supervision", "mixed_domain",
-                               "depth_supervision", "teacher_supervision"]
-    with pytest.raises(TablesError, match="'complexity' is not built yet: it needs a timing stage"):
-        expand(["complexity"])
+    assert expand(["all"]) == ["main", "baselines", "lyft2nuscenes", "ablation_modules", "naive_lidar_supervision",
+                               "mixed_domain", "depth_supervision", "teacher_supervision", "different_domain_gaps",
+                               "scale_fov", "complexity", "separate_tasks"]
+    with pytest.raises(TablesError, match="'lidar_density' is not built yet: it needs worlds with 1-5"):
+        expand(["lidar_density"])
     raw = yaml.safe_load((REPO / "params.yaml").read_text())
     raw["tables"] = ["main", "mian"]
     path = tmp_path / "params.yaml"

@@ -77,8 +77,8 @@ def test_unknown_method_raises_naming_the_known_ones():
 
 def test_method_weights_come_from_the_top_level_lambdas_and_zero_elsewhere():
     params = type("P", (), {"lambda_T": 0.5, "lambda_dp": 0.05, "lambda_D1": 0.1, "lambda_D2": 0.01})()
-    assert get_method("dualcross").weights(params) == {"GT": 1.0, "T": 0.5, "dp": 0.05, "D1": 0.1, "D2": 0.01}
-    assert get_method("lss").weights(params) == {"GT": 1.0, "T": 0.0, "dp": 0.0, "D1": 0.0, "D2": 0.0}
+    assert get_method("dualcross").weights(params) == {"GT": 1.0, "T": 0.5, "dp": 0.05, "D1": 0.1, "D2": 0.01, "adv": 0.0}
+    assert get_method("lss").weights(params) == {"GT": 1.0, "T": 0.0, "dp": 0.0, "D1": 0.0, "D2": 0.0, "adv": 0.0}
     assert get_method("depth_supv_da").weights(params)["T"] == 0.0
     assert not get_method("wide_aug").uses_target and get_method("vanilla_da").uses_target
 
@@ -86,7 +86,8 @@ def test_method_weights_come_from_the_top_level_lambdas_and_zero_elsewhere():
 def test_only_methods_with_the_teacher_term_read_lambda_T():
     readers = {name for name, m in METHODS.items() if "lambda_T" in m.param_keys()}
     assert readers == {"dualcross", "input_fusion_teacher", "dualcross_dp_majority", "dualcross_dp_random",
-                       "dualcross_dp_softmax", "dualcross_soft_label"}
+                       "dualcross_dp_softmax", "dualcross_soft_label", "dualcross_no_dp", "dualcross_no_da",
+                       "dualcross_d1", "dualcross_no_scale_fov", "dualcross_no_fov"}
     assert not any(k.startswith("lambda_") for k in get_method("lidar_teacher").param_keys())
 
 
@@ -299,3 +300,22 @@ def test_the_ablation_variants_train_a_step(smoke_world, smoke_teacher, tmp_path
     result = train(setup, log, stop_after=1)
     assert result.steps == 1 and {"L_GT", "L_T", "L_dp", "L_D1", "L_D2"} <= set(log.values)
     assert all(math.isfinite(v) for v in log.values.values())
+
+
+def test_a_method_without_fov_matching_trains_and_is_evaluated_without_it(smoke_world, smoke_teacher, tmp_path):
+    from dualcross.config import load
+    from dualcross.evaluate import _splits
+    from dualcross.train.data import load_manifest
+    from dualcross.train.run import prepare
+    params = load(smoke_world.params)
+    assert params.data.fov_match
+    focal = {}
+    for method in ("dualcross", "dualcross_no_fov", "dualcross_no_scale_fov"):
+        setup, _ = prepare(params, method, "nuscenes2lyft", smoke_world.splits, smoke_world.cache,
+                           tmp_path / method, smoke_teacher.run_dir, seed=0)
+        focal[method] = setup.phases[0].target.opts.reference_focal
+    assert focal["dualcross"] is not None and focal["dualcross_no_fov"] is None and focal["dualcross_no_scale_fov"] is None
+    manifest = load_manifest(smoke_world.splits, "nuscenes2lyft")
+    assert _splits(manifest, smoke_world.cache, params, "dualcross")["target_val"][3] is not None
+    assert _splits(manifest, smoke_world.cache, params, "dualcross_no_fov")["target_val"][3] is None
+    assert not get_method("dualcross_no_scale_fov").wide_aug and get_method("dualcross_no_fov").wide_aug

@@ -63,20 +63,6 @@ def integral_image(features: torch.Tensor) -> torch.Tensor:
     return nn.functional.pad(ii, (1, 0, 1, 0))
 
 
-def box_means(ii: torch.Tensor, boxes: torch.Tensor) -> torch.Tensor:
-    """Mean feature over integer boxes. ii (M, C, H+1, W+1); boxes (M, P, 4) long (c0, r0, c1, r1),
-    half-open [c0, c1) x [r0, r1) -> (M, C, P)."""
-    m, c, h1, w1 = ii.shape
-    flat = ii.flatten(2)                                                       # (M, C, (H+1)(W+1))
-    c0, r0, c1, r1 = boxes.unbind(-1)
-
-    def at(r, col):
-        return flat.gather(2, (r * w1 + col)[:, None, :].expand(m, c, -1))
-    total = at(r1, c1) - at(r0, c1) - at(r1, c0) + at(r0, c0)
-    area = ((c1 - c0) * (r1 - r0)).clamp(min=1).to(total.dtype)
-    return total / area[:, None, :]
-
-
 class OftNet(nn.Module):
     """Batch -> NetOutput, the interface of LiftSplatNet (no depth logits)."""
 
@@ -113,15 +99,18 @@ class OftNet(nn.Module):
         b, n = f.shape[:2]
         f = f.reshape(b, n, nx, ny, nz1, 2)
         depth = depth.reshape(b, n, nx, ny, nz1)
-        # the 8 corners of voxel (i, j, k): lattice points (i + di, j + dj, k + dk)
-        corners = torch.stack([f[:, :, di:nx - 1 + di, dj:ny - 1 + dj, dk:nz1 - 1 + dk]
-                               for di in (0, 1) for dj in (0, 1) for dk in (0, 1)], dim=-2)  # (B,N,X,Y,Z,8,2)
-        d = torch.stack([depth[:, :, di:nx - 1 + di, dj:ny - 1 + dj, dk:nz1 - 1 + dk]
-                         for di in (0, 1) for dj in (0, 1) for dk in (0, 1)], dim=-1)        # (B,N,X,Y,Z,8)
-        lo, hi = corners.amin(dim=-2), corners.amax(dim=-2)                                   # (B,N,X,Y,Z,2)
+        lo = hi = near = None
+        for di in (0, 1):                 # the 8 corners of voxel (i, j, k): lattice (i + di, j + dj, k + dk)
+            for dj in (0, 1):
+                for dk in (0, 1):
+                    corner = f[:, :, di:nx - 1 + di, dj:ny - 1 + dj, dk:nz1 - 1 + dk]
+                    d = depth[:, :, di:nx - 1 + di, dj:ny - 1 + dj, dk:nz1 - 1 + dk]
+                    lo = corner if lo is None else torch.minimum(lo, corner)
+                    hi = corner if hi is None else torch.maximum(hi, corner)
+                    near = d if near is None else torch.minimum(near, d)
         fh, fw = self.final_dim[0] // self.stride, self.final_dim[1] // self.stride
         size = torch.tensor([fw, fh], device=lo.device)
-        in_front = (d > MIN_DEPTH).all(dim=-1)
+        in_front = near > MIN_DEPTH
         overlaps = (hi > 0).all(dim=-1) & (lo < size).all(dim=-1)
         start = torch.minimum(torch.floor(lo).clamp(min=0).long(), size - 1)
         end = torch.maximum(torch.ceil(hi).long().clamp(max=size), start + 1)
@@ -137,14 +126,24 @@ class OftNet(nn.Module):
         return NetOutput(logits, bev_feature, None, neck)
 
     def voxel_features(self, context: torch.Tensor, batch: Batch) -> torch.Tensor:
-        """Image features (B*N, C, fH, fW) -> voxel features (B, C*Z, X, Y), channel-major in C*Z."""
+        """Image features (B*N, C, fH, fW) -> voxel features (B, C*Z, X, Y), channel-major in C*Z.
+        Only the (camera, voxel) pairs where the camera sees the voxel are read (about a fifth)."""
         b, n = batch.images.shape[:2]
         boxes, seen = self.voxel_boxes(batch)
-        ii = integral_image(context.float())                                       # (B*N, C, fH+1, fW+1)
-        means = box_means(ii, boxes.flatten(0, 1))                                 # (B*N, C, V)
-        weight = seen.flatten(0, 1)[:, None, :].to(means.dtype)
-        summed = (means * weight).unflatten(0, (b, n)).sum(dim=1)                  # (B, C, V)
-        count = weight.unflatten(0, (b, n)).sum(dim=1).clamp(min=1)
         nx, ny, nz1 = self.corners.shape[:3]
-        voxels = (summed / count).reshape(b, -1, nx - 1, ny - 1, nz1 - 1)          # (B, C, X, Y, Z)
-        return voxels.permute(0, 1, 4, 2, 3).flatten(1, 2).to(context.dtype)      # (B, C*Z, X, Y)
+        v = (nx - 1) * (ny - 1) * (nz1 - 1)
+        ii = integral_image(context.float())                                       # (B*N, C, fH+1, fW+1)
+        w1 = ii.shape[-1]
+        table = ii.flatten(2).transpose(1, 2)                                      # (B*N, (fH+1)(fW+1), C)
+        cam, vox = seen.flatten(0, 1).nonzero(as_tuple=True)                       # the seen pairs
+        c0, r0, c1, r1 = boxes.flatten(0, 1)[cam, vox].unbind(-1)
+
+        def at(r, col):
+            return table[cam, r * w1 + col]                                        # (P, C)
+        total = at(r1, c1) - at(r0, c1) - at(r1, c0) + at(r0, c0)
+        means = total / ((c1 - c0) * (r1 - r0)).clamp(min=1).to(total.dtype)[:, None]
+        target = (cam // n) * v + vox                                              # (sample, voxel)
+        summed = torch.zeros(b * v, means.shape[1], dtype=means.dtype, device=means.device).index_add_(0, target, means)
+        count = torch.bincount(target, minlength=b * v).clamp(min=1).to(means.dtype)
+        voxels = (summed / count[:, None]).reshape(b, nx - 1, ny - 1, nz1 - 1, -1)  # (B, X, Y, Z, C)
+        return voxels.permute(0, 4, 3, 1, 2).flatten(1, 2).to(context.dtype)      # (B, C*Z, X, Y)

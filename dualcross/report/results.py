@@ -62,6 +62,10 @@ TITLES = {
     "mixed_domain": "Mixed domain gap, Boston → Singapore — paper: Table 5",
     "ablation_modules": "Component ablation, Day → Night, vehicle — paper: Table 4",
     "naive_lidar_supervision": "Naive LiDAR supervision on the other shifts, vehicle — paper: appendix",
+    "different_domain_gaps": "Designs on Day → Night against Dry → Rain, vehicle — paper: appendix",
+    "scale_fov": "Scaling augmentation and FoV matching, nuScenes → Lyft — paper: appendix",
+    "complexity": "Model size and inference speed — paper: Table 6",
+    "separate_tasks": "Depth estimation and segmentation apart, Day → Night — paper: appendix",
     "depth_supervision": "Depth ground-truth signal for L_dp, Day → Night — paper: appendix, depth supervision",
     "teacher_supervision": "LiDAR-teacher supervision signal, Day → Night — paper: appendix, depth supervision",
 }
@@ -81,11 +85,21 @@ TABLE_ROWS = {
                           "point_number_distribution": "dualcross"},
     "teacher_supervision": {"no_lidar_teacher": "depth_supv_da", "soft_label": "dualcross_soft_label",
                             "feature_supervision": "dualcross"},
+    "different_domain_gaps": {"image_only_baseline": "vanilla_da", "lidar_teacher_feature": "dualcross_no_dp",
+                              "lidar_teacher_feature_depth": "dualcross", "no_domain_alignment": "dualcross_no_da",
+                              "align_final": "dualcross_d1", "align_mid_final": "dualcross"},
+    "scale_fov": {"none": "dualcross_no_scale_fov", "scaling_aug": "dualcross_no_fov", "with_both": "dualcross"},
+    "complexity": {"oft": "oft", "lss": "lss", "dualcross": "dualcross"},
+    "separate_tasks": {"direct_inference": "lss", "adversarial_learning": "vanilla_da", "lidar_teacher_al": "depth_supv_da"},
 }
+FPS_NOTE = "a timing, never a pipeline output: `python -m benchmarks.complexity` measures it on this machine"
+FROZEN_DEPTH_NOTE = "not implemented: needs a segmentation student on a frozen pretrained depth network"
 # day2night tables of method variants, rendered like the shift tables (rows: the mapping above)
-VARIANT_TABLES = ("depth_supervision", "teacher_supervision")
+VARIANT_TABLES = ("depth_supervision", "teacher_supervision", "scale_fov")
 # tables with printed differences to their first row: (table id, the baseline row's paper method id)
-DIFF_TABLES = {"ablation_modules": "baseline", "naive_lidar_supervision": "lss"}
+DIFF_TABLES = {"ablation_modules": "baseline", "naive_lidar_supervision": "lss",
+               # per block (the row's group): the block's first row
+               "different_domain_gaps": {"supervision": "image_only_baseline", "alignment": "no_domain_alignment"}}
 # rows of ours the paper's shift tables lack
 EXTRA_ROWS = {
     "bn_adapt": "BN adaptation only — control: target batches, no domain loss",
@@ -99,6 +113,9 @@ METHOD_LABELS = {
     "dualcross": "DualCross", "progressive_da": "Progressive DA", "lss_dp": "LSS + L_dp",
     "dualcross_dp_majority": "DualCross, L_dp majority", "dualcross_dp_random": "DualCross, L_dp random point",
     "dualcross_dp_softmax": "DualCross, L_dp softmax", "dualcross_soft_label": "DualCross, soft labels",
+    "dualcross_no_dp": "DualCross without L_dp", "dualcross_no_da": "DualCross without alignment",
+    "dualcross_d1": "DualCross, final-layer alignment only", "dualcross_no_scale_fov": "DualCross, no scaling or FoV",
+    "dualcross_no_fov": "DualCross, no FoV matching",
     "bn_adapt": "BN adaptation only",
     "target_supervised": "Target-supervised", "lidar_teacher_on_target": "LiDAR teacher on target",
 }
@@ -127,6 +144,15 @@ def records_from_metrics(metrics: dict) -> list[dict]:
                             "class": cls, "split": split, "metric": metric, "value": round(100.0 * value, 2),
                             "seed": metrics.get("seed"), "profile": metrics.get("profile"),
                             "dataset": metrics.get("dataset")})
+        if part.get("depth_cee") is not None:       # depth cross-entropy against the LiDAR distribution
+            out.append({"table": metrics["shift"], "shift": metrics["shift"], "method": metrics["method"],
+                        "class": "depth", "split": split, "metric": "depth_cee", "value": round(part["depth_cee"], 4),
+                        "seed": metrics.get("seed"), "profile": metrics.get("profile"),
+                        "dataset": metrics.get("dataset")})
+    if metrics.get("params_m") is not None:         # the deployed network's size (BatchNorm folded)
+        out.append({"table": metrics["shift"], "shift": metrics["shift"], "method": metrics["method"],
+                    "class": "network", "split": "model", "metric": "params_m", "value": round(metrics["params_m"], 3),
+                    "seed": metrics.get("seed"), "profile": metrics.get("profile"), "dataset": metrics.get("dataset")})
     return out
 
 
@@ -363,9 +389,12 @@ def diff_table_section(table: PaperTable, lookup: "Lookup", records: list[dict],
     (metric ``iou_diff``) print a row minus the table's first row: ours is the seed-paired
     difference, mean ± 95 % half-width over the seeds both runs have."""
     mapping = TABLE_ROWS[table.id]
-    base = mapping[DIFF_TABLES[table.id]]
+    bases = DIFF_TABLES[table.id]
+    if isinstance(bases, str):
+        bases = {row.group: bases for row in table.rows}
     shifts = sorted({c.shift for c in table.columns if c.shift})
-    base_label = _row_label(next(r.label for r in table.rows if r.method == DIFF_TABLES[table.id]))
+    base_label = (_row_label(next(r.label for r in table.rows if r.method == next(iter(bases.values()))))
+                  if len(set(bases.values())) == 1 else "first row of its block")
 
     def column_name(c) -> str:
         name = c.label if c.label not in ("", "Results") else (c.cls or c.id).capitalize()
@@ -378,10 +407,13 @@ def diff_table_section(table: PaperTable, lookup: "Lookup", records: list[dict],
     rows = []
     for row in table.rows:
         ours_id = mapping.get(row.method, row.method)
+        base = mapping[bases[row.group]]
         cells = [Cell(_row_label(row.label) + ("" if ours_id == row.method else f" = `{ours_id}`"))]
         for c in table.columns:
             if c.metric == "iou":
                 cells.append(ours_cell(lookup, c.shift, ours_id, c.cls, context))
+            elif row.method == bases[row.group]:
+                cells.append(Cell("—", "blank"))
             else:
                 d = paired_difference(lookup, c.shift, ours_id, base, c.cls)
                 if ours_id == base:
@@ -395,10 +427,51 @@ def diff_table_section(table: PaperTable, lookup: "Lookup", records: list[dict],
             cells.append(paper_cell(row.value(c.id)))
         rows.append(tuple(cells))
     where = "; ".join(f"{sh}: {_provenance(records, sh)}" for sh in shifts)
-    intro = (f"Target-val IoU %; differences to the `{base}` row are paired by seed. Under \"this pipeline\": "
+    base_names = ", ".join(f"`{mapping[b]}`" for b in dict.fromkeys(bases.values()))
+    intro = (f"Target-val IoU %; differences to {base_names} (the {base_label}) are paired by seed. Under \"this pipeline\": "
              f"mean ± half-width of the 95 % interval over the seeds (Student t); {where}. Rows that are runs of "
              "the shift tables name them; nothing is trained twice.")
     return Section(f"table-{table.id}", TITLES.get(table.id, table.id), (intro, Table(tuple(header), tuple(rows))))
+
+
+def complexity_section(table: PaperTable, lookup: "Lookup", context: dict) -> Section:
+    """Parameters (M) of the deployed networks, from the evaluations (the first shift that ran the
+    method); FPS is a timing and lives in a benchmark."""
+    header = ("method", "#Params M: this pipeline", "#Params M: paper", "FPS: this pipeline", "FPS: paper")
+    rows = []
+    for row in table.rows:
+        ours = TABLE_ROWS[table.id][row.method]
+        agg = next((lookup.aggregate(sh, ours, "network", "model", "params_m")
+                    for sh in context["shifts"] + [s for s, _ in context.get("configured", ())]
+                    if lookup.aggregate(sh, ours, "network", "model", "params_m")), None)
+        size = Cell(f"{agg['value']:.2f}", "ours") if agg else why_missing(ours, (context["shifts"] or ["day2night"])[0],
+                                                                            context, lookup)
+        rows.append((Cell(_row_label(row.label)), size, paper_cell(row.value("params_M")), Cell(FPS_NOTE, "blank"),
+                     paper_cell(row.value("fps"))))
+    intro = ("Parameters of the network each method deploys, at this pipeline's profile (BatchNorm folded into "
+             "its convolutions; the paper's networks are at its own scale). The paper measured FPS on a V100.")
+    return Section(f"table-{table.id}", TITLES[table.id], (intro, Table(header, tuple(rows))))
+
+
+def separate_tasks_section(table: PaperTable, lookup: "Lookup", context: dict) -> Section:
+    """Depth CEE on target val (lower is better) of the DA steps; the segmentation column needs a
+    student on a frozen depth network, not built."""
+    header = ("method", "Depth CEE: this pipeline", "Depth CEE: paper", "Segmentation vehicle IoU: this pipeline",
+              "Segmentation vehicle IoU: paper")
+    rows = []
+    for row in table.rows:
+        ours = TABLE_ROWS[table.id][row.method]
+        agg = lookup.aggregate(table.shift, ours, "depth", "target_val", "depth_cee")
+        cee = Cell(f"{agg['value']:.3f}" + ("" if agg["ci95"] is None else f" ± {agg['ci95']:.3f}"), "ours") if agg \
+            else why_missing(ours, table.shift, context, lookup)
+        paper_cee = row.value("depth_cee")
+        rows.append((Cell(f"{_row_label(row.label)} = `{ours}`"), cee,
+                     Cell("—", "blank") if paper_cee is None else Cell(f"{paper_cee:.2f}", "paper"),
+                     Cell(FROZEN_DEPTH_NOTE, "not_implemented"), paper_cell(row.value("seg_iou"))))
+    intro = ("Depth cross-entropy against the LiDAR point-number distribution on target val, mean ± half-width of "
+             "the 95 % interval over the seeds (lower is better). In the paper's depth column the LiDAR-teacher "
+             "supervision is L_dp, so its third row is Depth-Supv DA here.")
+    return Section(f"table-{table.id}", TITLES[table.id], (intro, Table(header, tuple(rows))))
 
 
 def gap_blocks(lookup: "Lookup", shift: str, classes: list[str], context: dict) -> tuple[str | Table, ...]:
@@ -450,6 +523,8 @@ def build_tables(records: list[dict], context: dict) -> Document:
         sections.append(diff_table_section(tables[tid], lookup, records, context))
     for tid in VARIANT_TABLES:
         sections.append(table_section(tables[tid], lookup, records, tables[tid].shift, context, extra_rows=False))
+    sections.append(separate_tasks_section(tables["separate_tasks"], lookup, context))
+    sections.append(complexity_section(tables["complexity"], lookup, context))
     return Document("DualCross: this pipeline's numbers beside the paper's", INTRO, tuple(sections))
 
 

@@ -39,6 +39,8 @@ class Method:
     depth_target: str | None = None          # the L_dp target distribution when not data.depth_distribution
                                              # (the depth-GT ablation; the teacher keeps its input)
     distill: Literal["feature", "logits"] = "feature"   # L_T on the BEV feature or on the BEV logits
+    fov_match: bool | None = None            # False: no FoV matching on cross-dataset shifts for this
+                                             # method (training and evaluation); None: data.fov_match
     description: str = ""
 
     @property
@@ -115,6 +117,22 @@ METHODS: dict[str, Method] = {m.name: m for m in (
            wide_aug=True, progressive=True, distill="logits",
            description="DualCross distilling the teacher's BEV logits (soft labels: BCE against its "
                        "probabilities) instead of its BEV feature"),
+    # The alignment-place and supervision ablation (paper appendix, different domain gaps): DualCross
+    # without L_dp, without any domain alignment, and with the final-layer (BEV, D1) alignment only.
+    Method("dualcross_no_dp", "student", "student", _DA | {"T"}, teacher="lidar_teacher", wide_aug=True,
+           progressive=True, description="DualCross without L_dp: teacher feature supervision + D1 + D2"),
+    Method("dualcross_no_da", "student", "student", frozenset({"T", "dp"}), teacher="lidar_teacher",
+           wide_aug=True, progressive=True, description="DualCross without domain alignment: L_T + L_dp"),
+    Method("dualcross_d1", "student", "student", frozenset({"T", "dp", "D1"}), teacher="lidar_teacher",
+           wide_aug=True, progressive=True,
+           description="DualCross with the final-layer (BEV feature, D1) alignment only, no D2"),
+    # The scale ablation (paper appendix, nuScenes -> Lyft): DualCross without the wide scaling
+    # augmentation and FoV matching, and with the scaling augmentation but no FoV matching.
+    Method("dualcross_no_scale_fov", "student", "student", _DA | {"dp", "T"}, teacher="lidar_teacher",
+           progressive=True, fov_match=False,
+           description="DualCross without scaling augmentation (data.augment's scales) and without FoV matching"),
+    Method("dualcross_no_fov", "student", "student", _DA | {"dp", "T"}, teacher="lidar_teacher", wide_aug=True,
+           progressive=True, fov_match=False, description="DualCross with scaling augmentation, without FoV matching"),
     Method("bn_adapt", "student", "student", wide_aug=True, target_forward=True,
            description="Control: Wide-range Aug. + target batches through the network in train mode "
                        "(BatchNorm statistics adapt), no domain loss."),

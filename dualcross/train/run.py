@@ -177,7 +177,7 @@ def prepare(params: Params, method_name: str, shift: str, splits_dir: Path, cach
     model = TrainedModel(network, build_heads(network, params.model, loss_weights))
     if dist.active and params.train.sync_batchnorm:
         distributed.convert_sync_batchnorm(model, runtime.device.type == "cuda")
-    focal = source_focal(cache_root, manifest, params)
+    focal = source_focal(cache_root, manifest, params) if method.fov_match is not False else None
     if method.trains_on == "target":
         source = make_dataset(cache_root, manifest["target"], manifest["target_train"], params, train=True,
                               label=1, seed=seed, wide_aug=method.wide_aug, focal=focal)
