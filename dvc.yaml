@@ -88,6 +88,27 @@ stages:
     outs:
       - data/cache
 
+  depth_gt_sweeps:                  # the LiDAR-density figure's caches (table lidar_density), nuScenes only
+    foreach: ${runs.cache}
+    do:
+      cmd: >-
+        python -m stages.depth_gt --params params.yaml --world data/world --splits data/splits
+        --nsweeps ${item.nsweeps} --datasets nuscenes --out ${item.out}
+      deps:
+        - data/params/depth_gt.json
+        - stages/depth_gt.py
+        - dualcross/config.py
+        - dualcross/data/cache.py
+        - dualcross/data/images.py
+        - dualcross/data/labels.py
+        - dualcross/data/devkit.py
+        - dualcross/data/sources.py
+        - dualcross/geometry.py
+        - data/world
+        - data/splits
+      outs:
+        - ${item.out}
+
   sheets:
     cmd: python -m stages.sheets --params params.yaml --world data/world --cache data/cache --out reports/world
     deps:
@@ -107,10 +128,10 @@ stages:
     foreach: ${runs.teacher}        # <shift>-<kind>-<seed>: the teachers the chosen students need
     do:
       cmd: >-
-        python -m stages.launch --params params.yaml --section train -- stages.teacher --params params.yaml --splits data/splits --cache data/cache
+        python -m stages.launch --params params.yaml --section train -- stages.teacher --params params.yaml --splits data/splits --cache ${item.cache}
         --shift ${item.shift} --method ${item.kind} --seed ${item.seed}
-        --out data/teacher/${item.shift}-${item.kind}-${item.seed}
-        --losses plots/teacher/${item.shift}-${item.kind}-${item.seed}.csv
+        --out data/teacher/${key}
+        --losses plots/teacher/${key}.csv
       deps:
         - data/params/teacher.json
         - stages/teacher.py
@@ -127,23 +148,23 @@ stages:
         - dualcross/data
         - dualcross/tracking.py
         - data/splits/${item.shift}.json
-        - data/cache
+        - ${item.cache}
       outs:
         # persist: a killed `dvc repro` resumes from the checkpoint (which carries a fingerprint)
-        - data/teacher/${item.shift}-${item.kind}-${item.seed}:
+        - data/teacher/${key}:
             persist: true
-        - plots/teacher/${item.shift}-${item.kind}-${item.seed}.csv:   # the loss curve (report figures)
+        - plots/teacher/${key}.csv:   # the loss curve (report figures)
             cache: false
 
   student:
     foreach: ${runs.student}        # <shift>-<method>-<seed>
     do:
       cmd: >-
-        python -m stages.launch --params params.yaml --section train -- stages.student --params params.yaml --splits data/splits --cache data/cache
+        python -m stages.launch --params params.yaml --section train -- stages.student --params params.yaml --splits data/splits --cache ${item.cache}
         --shift ${item.shift} --method ${item.method} --seed ${item.seed}
-        --objective data/params/objective/${item.method}.json --teachers data/teacher
-        --out data/student/${item.shift}-${item.method}-${item.seed}
-        --losses plots/student/${item.shift}-${item.method}-${item.seed}.csv
+        --objective data/params/objective/${item.method}.json --teacher ${item.teacher}
+        --out data/student/${key}
+        --losses plots/student/${key}.csv
       deps:
         - data/params/student.json
         - data/params/objective/${item.method}.json
@@ -161,22 +182,22 @@ stages:
         - dualcross/data
         - dualcross/tracking.py
         - data/splits/${item.shift}.json
-        - data/cache
+        - ${item.cache}
         - ${item.teacher}             # the teacher run it reads (or its split file again)
       outs:
-        - data/student/${item.shift}-${item.method}-${item.seed}:
+        - data/student/${key}:
             persist: true
-        - plots/student/${item.shift}-${item.method}-${item.seed}.csv:   # the loss curve (report figures)
+        - plots/student/${key}.csv:   # the loss curve (report figures)
             cache: false
 
   evaluate:
     foreach: ${runs.evaluate}       # <shift>-<method>-<seed>
     do:
       cmd: >-
-        python -m stages.launch --params params.yaml --section eval -- stages.evaluate --params params.yaml --splits data/splits --cache data/cache
-        --model data/student/${item.shift}-${item.method}-${item.seed}
-        --out data/eval/${item.shift}-${item.method}-${item.seed}
-        --metrics metrics/eval/${item.shift}-${item.method}-${item.seed}.json
+        python -m stages.launch --params params.yaml --section eval -- stages.evaluate --params params.yaml --splits data/splits --cache ${item.cache}
+        --model data/student/${key}
+        --out data/eval/${key}
+        --metrics metrics/eval/${key}.json
       deps:
         - data/params/evaluate.json
         - stages/evaluate.py
@@ -193,14 +214,14 @@ stages:
         - dualcross/data
         - dualcross/viz.py
         - data/splits/${item.shift}.json
-        - data/cache
-        - data/student/${item.shift}-${item.method}-${item.seed}
+        - ${item.cache}
+        - data/student/${key}
         - dualcross/serving.py
       outs:
-        - data/eval/${item.shift}-${item.method}-${item.seed}/pictures
+        - data/eval/${key}/pictures
         # the whole breakdown (near/mid/far, samples, depth CEE); the DVC metric is the report's
         # metrics/headline.json, so that `dvc exp show` has a few dozen metric columns, not 3,756
-        - metrics/eval/${item.shift}-${item.method}-${item.seed}.json:
+        - metrics/eval/${key}.json:
             cache: false
 
   report:

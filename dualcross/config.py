@@ -417,11 +417,12 @@ class Params:
     def validate(self, key: str) -> list[str]:
         problems = []
         from dualcross.tables import TablesError, expand  # torch-free
+        chosen: list[str] = []
         try:
             if not self.tables:
                 problems.append("tables: list at least one table (main: the shift tables)")
             else:
-                expand(list(self.tables))
+                chosen = expand(list(self.tables))
         except TablesError as err:
             problems.append(str(err))
         if not self.seeds:
@@ -445,6 +446,9 @@ class Params:
         if len(self.train.pos_weight) != len(self.labels.classes):
             problems.append(f"train.pos_weight: one weight per class of labels.classes "
                             f"({len(self.labels.classes)}: {list(self.labels.classes)}), got {len(self.train.pos_weight)}")
+        if self.source.dataset == "synthetic" and "lidar_density" in chosen and self.world.sweeps_per_keyframe < 4:
+            problems.append(f"tables: lidar_density trains with 1-5 aggregated LiDAR sweeps: set "
+                            f"world.sweeps_per_keyframe to 4 (got {self.world.sweeps_per_keyframe})")
         if self.source.dataset == "synthetic" and self.depth_gt.nsweeps > self.world.sweeps_per_keyframe + 1:
             problems.append(f"depth_gt.nsweeps: {self.depth_gt.nsweeps} sweeps need world.sweeps_per_keyframe "
                             f">= {self.depth_gt.nsweeps - 1}, got {self.world.sweeps_per_keyframe}")

@@ -24,6 +24,11 @@ scale_fov                   nuscenes2lyft: dualcross_no_scale_fov, dualcross_no_
 complexity                  day2night: oft, lss, dualcross (parameters; FPS is a benchmark's timing)
 separate_tasks              day2night: lss, vanilla_da, depth_supv_da (depth CEE; the segmentation column
                             on a frozen depth network is not built)
+lidar_density               day2night: dualcross, input_fusion_teacher, depth_supv_da, lidar_teacher_on_target
+                            with the LiDAR of 1-5 aggregated sweeps: a training cache per sweep count
+                            (stage ``depth_gt_sweeps@sweeps<k>``, nuScenes only), its own teachers, and
+                            run keys ``<shift>-<method>-<seed>-sweeps<k>``; the count of
+                            ``depth_gt.nsweeps`` is the main runs themselves
 ==========================  =========================================================================
 
 Every table runs every seed of ``seeds``. Teachers are the ones the chosen students need (a
@@ -61,11 +66,13 @@ AXES = ("tables", "shifts", "methods", "seeds")
 
 @dataclass(frozen=True)
 class TableRuns:
-    """The runs of one table: methods per shift (None: the params' ``shifts`` / ``methods``)."""
+    """The runs of one table: methods per shift (None: the params' ``shifts`` / ``methods``);
+    ``sweeps``: also with caches of that many aggregated LiDAR sweeps (the density figure)."""
 
     shifts: tuple[str, ...] | None
     methods: tuple[str, ...] | None
     description: str
+    sweeps: tuple[int, ...] = ()
 
 
 TABLES: dict[str, TableRuns] = {
@@ -93,10 +100,12 @@ TABLES: dict[str, TableRuns] = {
                             "parameter counts (FPS: python -m benchmarks.complexity, a timing)"),
     "separate_tasks": TableRuns(("day2night",), ("lss", "vanilla_da", "depth_supv_da"),
                                 "depth CEE of the DA steps (the frozen-depth segmentation column is not built)"),
+    "lidar_density": TableRuns(("day2night",), ("dualcross", "input_fusion_teacher", "depth_supv_da",
+                                                "lidar_teacher_on_target"),
+                               "target-val IoU against 1-5 aggregated LiDAR sweeps (a figure)", sweeps=(1, 2, 3, 4, 5)),
 }
 # tables of the paper whose runs are not built yet, and what they need
 PLANNED: dict[str, str] = {
-    "lidar_density": "worlds with 1-5 aggregated sweeps and their teachers and students",
     "severity_dial": "worlds at night / rain severities 0-1",
     "detection_msds": "the detection stages (dualcross.detection: head and devkit evaluation exist)",
     "detection_ms": "the detection stages (dualcross.detection: head and devkit evaluation exist)",
@@ -128,42 +137,63 @@ def _teacher_of(method: str) -> str | None:
     return m.teacher or m.evaluates
 
 
-def runs(tables: list[str], shifts: list[str], methods: list[str], seeds: list[int]) -> dict[str, dict]:
-    """{"teacher" | "student" | "evaluate": {stage key: item}} for dvc.yaml's foreach: the union
-    of the chosen tables' runs, each once, in a stable order (shift, method, seed)."""
-    pairs: dict[tuple[str, str], None] = {}
+def runs(tables: list[str], shifts: list[str], methods: list[str], seeds: list[int],
+         default_sweeps: int = 3) -> dict[str, dict]:
+    """{"cache" | "teacher" | "student" | "evaluate": {stage key: item}} for dvc.yaml's foreach:
+    the union of the chosen tables' runs, each once, in a stable order (shift, method, seed, then
+    the density runs). ``default_sweeps`` is ``depth_gt.nsweeps``: a density run with that count
+    is the main run itself."""
+    pairs: dict[tuple[str, str, int], None] = {}       # (shift, method, sweeps; 0 = the main cache)
     for name in expand(tables):
         t = TABLES[name]
-        for shift in (t.shifts if t.shifts is not None else shifts):
-            for method in (t.methods if t.methods is not None else methods):
-                if method not in METHODS or METHODS[method].kind == "teacher":
-                    raise TablesError(f"table {name!r}: {method!r} is not a student method of dualcross.train.methods")
-                pairs[(shift, method)] = None
-    shift_order = list(dict.fromkeys(list(shifts) + [s for s, _ in pairs]))
-    method_order = list(dict.fromkeys(list(methods) + [m for _, m in pairs]))
-    ordered = sorted(pairs, key=lambda p: (shift_order.index(p[0]), method_order.index(p[1])))
+        for sweeps in (t.sweeps or (0,)):
+            for shift in (t.shifts if t.shifts is not None else shifts):
+                for method in (t.methods if t.methods is not None else methods):
+                    if method not in METHODS or METHODS[method].kind == "teacher":
+                        raise TablesError(f"table {name!r}: {method!r} is not a student method of "
+                                          f"dualcross.train.methods")
+                    pairs[(shift, method, 0 if sweeps == default_sweeps else sweeps)] = None
+    shift_order = list(dict.fromkeys(list(shifts) + [s for s, _, _ in pairs]))
+    method_order = list(dict.fromkeys(list(methods) + [m for _, m, _ in pairs]))
+    ordered = sorted(pairs, key=lambda p: (p[2], shift_order.index(p[0]), method_order.index(p[1])))
+
+    def suffix(sweeps: int) -> str:
+        return "" if sweeps == 0 else f"-sweeps{sweeps}"
+
+    def cache(sweeps: int) -> str:
+        return "data/cache" if sweeps == 0 else f"data/cache-sweeps{sweeps}"
+    caches = {f"sweeps{k}": {"nsweeps": k, "out": cache(k)} for k in sorted({k for _, _, k in ordered if k})}
     teacher: dict[str, dict] = {}
     student: dict[str, dict] = {}
     evaluate: dict[str, dict] = {}
-    for shift in shift_order:                       # teachers in shift order, LiDAR teacher first
-        for kind in ("lidar_teacher", "input_fusion"):
-            for seed in seeds:
-                if any(s == shift and _teacher_of(m) == kind for s, m in ordered):
-                    teacher[f"{shift}-{kind}-{seed}"] = {"shift": shift, "kind": kind, "seed": seed}
-    for shift, method in ordered:
+    for sweeps in sorted({k for _, _, k in ordered}):
+        for shift in shift_order:                   # teachers in shift order, LiDAR teacher first
+            for kind in ("lidar_teacher", "input_fusion"):
+                for seed in seeds:
+                    if any(s == shift and _teacher_of(m) == kind and k == sweeps for s, m, k in ordered):
+                        teacher[f"{shift}-{kind}-{seed}{suffix(sweeps)}"] = {
+                            "shift": shift, "kind": kind, "seed": seed, "cache": cache(sweeps)}
+    for shift, method, sweeps in ordered:
         for seed in seeds:
-            key = f"{shift}-{method}-{seed}"
+            key = f"{shift}-{method}-{seed}{suffix(sweeps)}"
             needed = _teacher_of(method)
             # the one teacher run the student reads; a student without one repeats its split file
-            dep = f"data/teacher/{shift}-{needed}-{seed}" if needed else f"data/splits/{shift}.json"
-            student[key] = {"shift": shift, "method": method, "seed": seed, "teacher": dep}
-            evaluate[key] = {"shift": shift, "method": method, "seed": seed}
-    return {"teacher": teacher, "student": student, "evaluate": evaluate}
+            dep = f"data/teacher/{shift}-{needed}-{seed}{suffix(sweeps)}" if needed else f"data/splits/{shift}.json"
+            student[key] = {"shift": shift, "method": method, "seed": seed, "teacher": dep, "cache": cache(sweeps)}
+            evaluate[key] = {"shift": shift, "method": method, "seed": seed, "cache": cache(sweeps),
+                             "sweeps": sweeps or default_sweeps}
+    return {"cache": caches, "teacher": teacher, "student": student, "evaluate": evaluate}
 
 
 def runs_of_params(raw: dict) -> dict[str, dict]:
-    """The runs of a params tree (params.yaml as loaded)."""
-    return runs(list(raw["tables"]), list(raw["shifts"]), list(raw["methods"]), [int(s) for s in raw["seeds"]])
+    """The runs of a params tree (params.yaml as loaded; its profile gives depth_gt.nsweeps)."""
+    from dualcross.config import ConfigError, resolve
+    try:
+        default_sweeps = resolve(raw, "params").depth_gt.nsweeps
+    except ConfigError as err:
+        raise TablesError("params: " + "; ".join(err.problems)) from None
+    return runs(list(raw["tables"]), list(raw["shifts"]), list(raw["methods"]), [int(s) for s in raw["seeds"]],
+                default_sweeps)
 
 
 def render(all_runs: dict[str, dict]) -> str:
@@ -197,8 +227,9 @@ def check(raw: dict, runs_path: Path) -> None:
 
 
 def summary(all_runs: dict[str, dict], tables: list[str]) -> str:
+    caches = f", {len(all_runs['cache'])} extra LiDAR caches" if all_runs["cache"] else ""
     return (f"tables {', '.join(expand(tables))}: {len(all_runs['teacher'])} teacher, "
-            f"{len(all_runs['student'])} student and {len(all_runs['evaluate'])} evaluation runs")
+            f"{len(all_runs['student'])} student and {len(all_runs['evaluate'])} evaluation runs{caches}")
 
 
 def _set(tree: dict, dotted: str, value) -> None:
@@ -269,7 +300,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{args.runs}: up to date; {summary(runs_of_params(raw), raw['tables'])}")
         else:
             for name in expand(raw["tables"]):
-                one = runs([name], raw["shifts"], raw["methods"], raw["seeds"])
+                one = runs_of_params({**raw, "tables": [name]})
                 print(f"{name:26s} {TABLES[name].description}: {len(one['student'])} students, "
                       f"{len(one['teacher'])} teachers")
             print(summary(runs_of_params(raw), raw["tables"]) + " (each run once)")

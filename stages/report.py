@@ -50,17 +50,25 @@ def main(argv: list[str] | None = None) -> int:
     params = load(args.params)
     from dualcross.stage_params import stage_params
     from dualcross.tables import runs
-    evaluations = runs(list(params.tables), list(params.shifts), list(params.methods), list(params.seeds))["evaluate"]
+    evaluations = runs(list(params.tables), list(params.shifts), list(params.methods), list(params.seeds),
+                       params.depth_gt.nsweeps)["evaluate"]
     files = [Path(args.eval) / f"{key}.json" for key in evaluations]
     configured = sorted({(e["shift"], e["method"]) for e in evaluations.values()})
+    from dualcross.tables import TABLES, expand
+    nsweeps = params.depth_gt.nsweeps
+    aliases = {key: f"{e['method']}@sweeps{e['sweeps']}" for key, e in evaluations.items() if e["sweeps"] != nsweeps}
+    density = None
+    if "lidar_density" in expand(list(params.tables)):
+        t = TABLES["lidar_density"]
+        density = {"shift": t.shifts[0], "methods": list(t.methods), "sweeps": list(t.sweeps), "default": nsweeps}
     context = {"shifts": list(params.shifts), "methods": list(params.methods), "seeds": list(params.seeds),
-               "configured": configured, "tables": list(params.tables),
+               "configured": configured, "tables": list(params.tables), "density": density,
                "profile": params.profile, "dataset": params.source.dataset,
                "params_digest": params_digest(stage_params(params)["report"])}
     out = Path(args.out)
     report = write_report(files, out, context, headline_path=None if args.headline is None else Path(args.headline),
                           curves=None if args.curves is None else Path(args.curves),
-                          pictures=None if args.pictures is None else Path(args.pictures))
+                          pictures=None if args.pictures is None else Path(args.pictures), aliases=aliases)
     found = len(files) - len(report.missing)
     lines = [f"report: {len(report.records)} records from {found} of {len(files)} evaluations"]
     if report.missing:

@@ -147,3 +147,21 @@ def _copy_without(src, dst, name):
     shutil.copytree(src, dst)
     (dst / name).unlink()
     return dst
+
+
+def test_the_depth_gt_stage_builds_a_cache_with_another_sweep_count(smoke_world, tmp_path):
+    """--nsweeps 1 (the density caches): fewer points than the default's 3 sweeps, same samples;
+    more sweeps than the world has is refused naming the param."""
+    import numpy as np
+
+    from stages import depth_gt
+    out = tmp_path / "cache-sweeps1"
+    assert depth_gt.main(["--params", str(smoke_world.params), "--world", str(smoke_world.world), "--splits",
+                          str(smoke_world.splits), "--nsweeps", "1", "--datasets", "nuscenes", "--out", str(out)]) == 0
+    assert not (out / "lyft").exists()
+    one = np.load(out / "nuscenes" / "points.npy", mmap_mode="r")
+    three = np.load(smoke_world.cache / "nuscenes" / "points.npy", mmap_mode="r")
+    assert 0 < len(one) < len(three)
+    with pytest.raises(SystemExit, match="world.sweeps_per_keyframe"):
+        depth_gt.main(["--params", str(smoke_world.params), "--world", str(smoke_world.world), "--splits",
+                       str(smoke_world.splits), "--nsweeps", "9", "--out", str(tmp_path / "x")])

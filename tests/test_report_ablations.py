@@ -117,3 +117,23 @@ def test_the_domain_gaps_table_differences_are_to_the_first_row_of_each_block():
     assert by["Feature Alignment at Final layer"][3].text.startswith("+2.0")           # - dualcross_no_da
     assert by["Feature Alignment at Mid + Final layer"][3].text.startswith("+8.0")
     assert by["Without Domain Alignment"][3].text == "—" and by["Image-only Baseline"][3].text == "—"
+
+
+def test_the_density_section_figure_and_claim_c7(tmp_path):
+    from dualcross.report.figures import density_figure
+    values = {("day2night", "dualcross@sweeps1"): [10.0, 11.0, 12.0], ("day2night", "dualcross"): [13.0, 14.0, 15.0],
+              ("day2night", "dualcross@sweeps5"): [15.0, 16.5, 17.2]}
+    rs = records(values)
+    ctx = {**context(["dualcross"]), "density": {"shift": "day2night", "methods": ["dualcross", "depth_supv_da"],
+                                                 "sweeps": [1, 2, 3, 4, 5], "default": 3}}
+    rows = section(build_tables(rs, ctx), "LiDAR density").blocks[1].rows
+    vehicle = [r for r in rows if r[0].text == "DualCross" and r[1].text == "vehicle"][0]
+    assert vehicle[2].text == "11.0 ± 2.5" and vehicle[4].text == "14.0 ± 2.5" and vehicle[3].kind == "not_run"
+    assert "evaluate@day2night-dualcross-<seed>-sweeps2" in vehicle[3].text
+    shown = density_figure(rs, ctx, tmp_path)
+    assert shown.path == tmp_path / "lidar-density.png" and shown.path.stat().st_size > 10_000
+    c7 = {c["id"]: c for c in evaluate_claims(Lookup(rs), ctx)}["C7"]
+    v = [c for c in c7["comparisons"] if c["class"] == "vehicle"][0]
+    assert v["a"] == "dualcross@sweeps5" and v["b"] == "dualcross@sweeps1" and v["verdict"] == HOLDS
+    unchosen = section(build_tables(rs, context(["dualcross"])), "LiDAR density").blocks[0]
+    assert unchosen.startswith("Not chosen") and "tables=[main,lidar_density]" in unchosen

@@ -54,19 +54,20 @@ def test_tables_share_runs_and_nothing_is_trained_twice():
              | {("dry2rain", m) for m in ("vanilla_da", "dualcross_no_dp", "dualcross", "dualcross_no_da", "dualcross_d1")}
              | {("nuscenes2lyft", m) for m in ("dualcross_no_scale_fov", "dualcross_no_fov", "dualcross")}
              | {("lyft2nuscenes", "lss")}
+             | {("day2night", m) for m in ("input_fusion_teacher", "lidar_teacher_on_target")}
              | {(s, m) for s in ("boston2singapore", "dry2rain", "nuscenes2lyft") for m in ("lss", "lss_dp", "dualcross")}
              | {("boston2singapore", m) for m in ("lss", "vanilla_da", "progressive_da", "dualcross")})
-    assert {k.rsplit("-", 1)[0] for k in runs(["all"], ["day2night"], ["lss"], [0])["student"]} == {
-        f"{s}-{m}" for s, m in pairs}
+    assert {k.rsplit("-", 1)[0] for k in runs(["all"], ["day2night"], ["lss"], [0])["student"]
+            if "-sweeps" not in k} == {f"{s}-{m}" for s, m in pairs}
 
 
 def test_unknown_and_planned_tables_are_refused_by_the_params_check(tmp_path):
     from dualcross.config import ConfigError, load
     assert expand(["all"]) == ["main", "baselines", "lyft2nuscenes", "ablation_modules", "naive_lidar_supervision",
                                "mixed_domain", "depth_supervision", "teacher_supervision", "different_domain_gaps",
-                               "scale_fov", "complexity", "separate_tasks"]
-    with pytest.raises(TablesError, match="'lidar_density' is not built yet: it needs worlds with 1-5"):
-        expand(["lidar_density"])
+                               "scale_fov", "complexity", "separate_tasks", "lidar_density"]
+    with pytest.raises(TablesError, match="'severity_dial' is not built yet: it needs worlds at night"):
+        expand(["severity_dial"])
     raw = yaml.safe_load((REPO / "params.yaml").read_text())
     raw["tables"] = ["main", "mian"]
     path = tmp_path / "params.yaml"
@@ -121,3 +122,41 @@ def test_dvc_yaml_stages_are_exactly_the_runs_of_the_committed_runs_file(tmp_pat
         [f"teacher@{k}" for k in want["teacher"]] + [f"student@{k}" for k in want["student"]]
         + [f"evaluate@{k}" for k in want["evaluate"]])
     assert len(want["student"]) == 12 and len(want["teacher"]) == 2
+
+
+def test_the_density_table_adds_a_cache_teachers_and_runs_per_sweep_count_sharing_the_default():
+    r = runs(["lidar_density"], SHIFTS, METHODS, [0], default_sweeps=3)
+    assert r["cache"] == {f"sweeps{k}": {"nsweeps": k, "out": f"data/cache-sweeps{k}"} for k in (1, 2, 4, 5)}
+    methods = ("dualcross", "input_fusion_teacher", "depth_supv_da", "lidar_teacher_on_target")
+    assert set(r["student"]) == ({f"day2night-{m}-0" for m in methods}
+                                 | {f"day2night-{m}-0-sweeps{k}" for m in methods for k in (1, 2, 4, 5)})
+    run = r["student"]["day2night-dualcross-0-sweeps1"]
+    assert run["cache"] == "data/cache-sweeps1" and run["teacher"] == "data/teacher/day2night-lidar_teacher-0-sweeps1"
+    assert r["student"]["day2night-dualcross-0"]["cache"] == "data/cache"           # 3 sweeps: the main run
+    assert r["evaluate"]["day2night-depth_supv_da-0-sweeps5"]["sweeps"] == 5
+    assert set(r["teacher"]) == {f"day2night-{t}-0{s}" for t in ("lidar_teacher", "input_fusion")
+                                 for s in ("", "-sweeps1", "-sweeps2", "-sweeps4", "-sweeps5")}
+    assert runs(["main"], SHIFTS, METHODS, [0])["cache"] == {}
+
+
+def test_dvc_yaml_has_a_density_cache_stage_only_when_the_table_is_chosen(tmp_path):
+    raw = yaml.safe_load((REPO / "params.yaml").read_text())
+    root = tmp_path / "repo"
+    root.mkdir()
+    for name in ("dvc.yaml", "params.yaml"):
+        shutil.copy(REPO / name, root / name)
+    subprocess.run(["git", "init", "-q"], cwd=root, check=True)
+    subprocess.run([sys.executable, "-m", "dvc", "init", "-q"], cwd=root, check=True)
+
+    raw["world"]["sweeps_per_keyframe"] = 4                 # what lidar_density asks for (the params check)
+
+    def stages(tables):
+        (root / "params.yaml").write_text(yaml.safe_dump({**raw, "tables": tables, "seeds": [0]}))
+        sync(root / "params.yaml", root / "runs.yaml")
+        return subprocess.run([sys.executable, "-m", "dvc", "stage", "list", "--name-only"], cwd=root, check=True,
+                              capture_output=True, text=True).stdout.split()
+    assert not [s for s in stages(["main"]) if s.startswith("depth_gt_sweeps")]
+    listed = stages(["lidar_density"])
+    assert sorted(s for s in listed if s.startswith("depth_gt_sweeps")) == [
+        f"depth_gt_sweeps@sweeps{k}" for k in (1, 2, 4, 5)]
+    assert "student@day2night-dualcross-0-sweeps4" in listed and "teacher@day2night-input_fusion-0-sweeps1" in listed

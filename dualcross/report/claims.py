@@ -152,9 +152,15 @@ def evaluate_claims(lookup: Lookup, context: dict) -> list[dict]:
                    "BEV logits), day→night", "paper_table": "the depth-supervision table, lower block: "
                    "LiDAR-Teacher supervision signal", "comparisons": c6,
                    "verdict": combine([c["verdict"] for c in c6]), "note": "tables: teacher_supervision"})
-    claims.append(not_run("C7", "Denser LiDAR (more aggregated sweeps) helps the student",
-                          "the figure of the LiDAR-sweep ablation",
-                          "the LiDAR-density runs (1-5 sweeps)"))
+    from dualcross.report.results import density_method
+    density = context.get("density") or {"default": 3, "sweeps": [1, 2, 3, 4, 5]}
+    dense, sparse = max(density["sweeps"]), min(density["sweeps"])
+    c7 = [paired(lookup, "day2night", cls, density_method("dualcross", dense, density["default"]),
+                 density_method("dualcross", sparse, density["default"])) for cls in classes_of("day2night")]
+    claims.append({"id": "C7", "statement": f"Denser LiDAR helps the student: DualCross trained with {dense} aggregated "
+                   f"sweeps beats DualCross with {sparse} (day→night)", "paper_table": "the figure of the LiDAR-sweep "
+                   "ablation", "comparisons": c7, "verdict": combine([c["verdict"] for c in c7]),
+                   "note": "tables: lidar_density"})
     c8 = [paired(lookup, "boston2singapore", cls, "progressive_da", "vanilla_da") for cls in classes_of("boston2singapore")]
     claims.append({"id": "C8", "statement": "Progressive DA beats vanilla DA under the mixed shift (Boston→Singapore)",
                    "paper_table": "Table 5: mixed domain gap, Boston→Singapore", "comparisons": c8,

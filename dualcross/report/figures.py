@@ -234,6 +234,7 @@ def write_figures(records: list[dict], context: dict, out: Path, curves: Path | 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     wanted = {f"{kind}-{shift}.png" for shift in context["shifts"] for kind in ("loss", "iou")}
+    wanted |= {"lidar-density.png"} if context.get("density") else set()
     for stale in sorted(out.glob("*.png")):       # the folder holds this run's figures only
         if stale.name not in wanted:
             stale.unlink()
@@ -245,7 +246,51 @@ def write_figures(records: list[dict], context: dict, out: Path, curves: Path | 
         for s in shown[shift]:
             if s.path is None:
                 (out / f"{s.kind}-{shift}.png").unlink(missing_ok=True)
+    if context.get("density"):
+        shown["lidar_density"] = [density_figure(records, context, out)]
     return shown
+
+
+def density_figure(records: list[dict], context: dict, out: Path) -> Shown:
+    """Target-val IoU % against aggregated LiDAR sweeps, one panel per class, a line per method
+    with the 95 % interval over seeds as error bars (table lidar_density)."""
+    from dualcross.report.results import density_method
+    density = context["density"]
+    lookup = Lookup(records)
+    shift, sweeps = density["shift"], density["sweeps"]
+    found = [(m, c) for m in density["methods"] for c in ("vehicle", "road", "lane")
+             if any(lookup.aggregate(shift, density_method(m, k, density["default"]), c) for k in sweeps)]
+    if not found:
+        (out / "lidar-density.png").unlink(missing_ok=True)
+        return Shown("density", "lidar_density", None,
+                     "No LiDAR-density figure: none of its evaluations has run yet (`dvc repro --glob "
+                     f"'evaluate@{shift}-*-sweeps*'` and the main runs).")
+    with default_style():
+        from matplotlib.figure import Figure
+        fig = Figure(figsize=(13.0, 4.6), dpi=DPI, layout="constrained")
+        axes = fig.subplots(1, 3, sharex=True)
+        for ax, cls in zip(axes, ("vehicle", "road", "lane")):
+            for i, method in enumerate(density["methods"]):
+                pts = [(k, lookup.aggregate(shift, density_method(method, k, density["default"]), cls)) for k in sweeps]
+                pts = [(k + 0.06 * (i - 1.5), a) for k, a in pts if a]
+                if not pts:
+                    continue
+                ax.errorbar([k for k, _ in pts], [a["value"] for _, a in pts], yerr=[a["ci95"] or 0.0 for _, a in pts],
+                            marker="o", capsize=3, color=colour(method), label=method_label(method))
+            ax.set_title(cls)
+            ax.set_xticks(sweeps)
+            ax.set_xlabel("aggregated LiDAR sweeps")
+            ax.grid(True, alpha=0.3)
+        axes[0].set_ylabel("target-val IoU %")
+        handles, labels = axes[0].get_legend_handles_labels()
+        fig.legend(handles, labels, loc="outside lower center", ncol=len(labels), fontsize=9, frameon=False)
+        fig.suptitle(f"{SHIFT_NAMES.get(shift, shift)}: target-val IoU % against LiDAR density, mean over seeds, "
+                     "error bar = 95 % interval", fontsize=12)
+        path = _save(fig, out / "lidar-density.png")
+    return Shown("density", "lidar_density", path,
+                 f"{SHIFT_NAMES.get(shift, shift)}: target-val IoU % of DualCross, the input-fusion teacher, "
+                 "Depth-Supv DA and the LiDAR teacher on the target, trained and (the teacher) evaluated with 1-5 "
+                 f"aggregated sweeps; {density['default']} sweeps are the main runs.")
 
 
 # --------------------------------------------------------------------------------------------

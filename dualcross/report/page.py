@@ -214,6 +214,10 @@ def render_page(doc: Document, claims: list[dict], context: dict, figures: dict[
     body = [render_header(context), "<main>", render_tables(doc), render_claims_html(claims, context)]
     for shift in context.get("shifts", []):
         body.append(render_shift(shift, figures.get(shift, []), pictures.get(shift, [])))
+    if figures.get("lidar_density"):
+        body.append('<section id="lidar-density"><h2>LiDAR density</h2>\n'
+                    + render_figure(figures["lidar_density"][0], "target-val IoU against aggregated LiDAR sweeps")
+                    + "\n</section>")
     body.append("</main>")
     return ("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
             "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n"

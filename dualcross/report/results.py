@@ -156,13 +156,22 @@ def records_from_metrics(metrics: dict) -> list[dict]:
     return out
 
 
-def collect(metric_files: list[Path]) -> list[dict]:
+def collect(metric_files: list[Path], aliases: dict[str, str] | None = None) -> list[dict]:
+    """Records of the metrics files; ``aliases`` {file stem: method name} renames the method of a
+    run that is a variant of another (the density runs: ``dualcross@sweeps1``)."""
     records = []
     for f in metric_files:
         if not Path(f).is_file():
             raise FileNotFoundError(f"report: metrics file {f} is missing; run its evaluate stage")
-        records += records_from_metrics(json.loads(Path(f).read_text()))
+        rs = records_from_metrics(json.loads(Path(f).read_text()))
+        alias = (aliases or {}).get(Path(f).stem)
+        records += [{**r, "method": alias} for r in rs] if alias else rs
     return records
+
+
+def density_method(method: str, sweeps: int, default: int) -> str:
+    """The record name of a method's run with ``sweeps`` LiDAR sweeps (the main run at the default)."""
+    return method if sweeps == default else f"{method}@sweeps{sweeps}"
 
 
 def t_quantile(n: int) -> float:
@@ -474,6 +483,36 @@ def separate_tasks_section(table: PaperTable, lookup: "Lookup", context: dict) -
     return Section(f"table-{table.id}", TITLES[table.id], (intro, Table(header, tuple(rows))))
 
 
+def density_section(lookup: "Lookup", context: dict) -> Section:
+    """Target-val IoU against the number of aggregated LiDAR sweeps (table lidar_density): the
+    numbers of the figure ``lidar-density.png``."""
+    density = context.get("density")
+    title = "LiDAR density: target-val IoU against aggregated sweeps, Day → Night — paper: figure"
+    if not density:
+        return Section("table-lidar_density", title, (
+            "Not chosen: `python -m dualcross.tables exp-run -S 'tables=[main,lidar_density]'` builds a cache per "
+            "sweep count (1-5), its teachers and the four methods' students. The paper gives this ablation as a "
+            "figure only, so there are no paper numbers to set beside ours.",))
+    shift, sweeps = density["shift"], density["sweeps"]
+    header = ("method", "class") + tuple(f"{k} sweeps: this pipeline" for k in sweeps)
+    rows = []
+    for method in density["methods"]:
+        for cls in ("vehicle", "road", "lane"):
+            cells = [Cell(method_label(method)), Cell(cls)]
+            for k in sweeps:
+                name = density_method(method, k, density["default"])
+                text = format_mean(lookup.aggregate(shift, name, cls))
+                cells.append(Cell(text, "ours") if text else Cell(
+                    f"not run yet: `dvc repro evaluate@{shift}-{method}-<seed>"
+                    f"{'' if k == density['default'] else f'-sweeps{k}'}`", "not_run"))
+            rows.append(tuple(cells))
+    intro = (f"Target-val IoU %, mean ± half-width of the 95 % interval over the seeds, with the LiDAR of 1-5 "
+             f"aggregated sweeps in training (teachers, L_dp, the input-fusion paint) and for the LiDAR teacher on the "
+             f"target; {density['default']} sweeps is `depth_gt.nsweeps`, the main runs. Figure: "
+             "`reports/figures/lidar-density.png`. The paper gives this ablation as a figure only.")
+    return Section("table-lidar_density", title, (intro, Table(header, tuple(rows))))
+
+
 def gap_blocks(lookup: "Lookup", shift: str, classes: list[str], context: dict) -> tuple[str | Table, ...]:
     """Source val beside target val (the domain gap) of every configured method on a shift."""
     methods = list(context["methods"])
@@ -525,6 +564,7 @@ def build_tables(records: list[dict], context: dict) -> Document:
         sections.append(table_section(tables[tid], lookup, records, tables[tid].shift, context, extra_rows=False))
     sections.append(separate_tasks_section(tables["separate_tasks"], lookup, context))
     sections.append(complexity_section(tables["complexity"], lookup, context))
+    sections.append(density_section(lookup, context))
     return Document("DualCross: this pipeline's numbers beside the paper's", INTRO, tuple(sections))
 
 
@@ -621,7 +661,8 @@ def _write_json(path: Path, value) -> None:
 
 
 def write_report(metric_files: list[Path], out_dir: Path, context: dict, *, headline_path: Path | None = None,
-                 curves: Path | None = None, pictures: Path | None = None) -> Report:
+                 curves: Path | None = None, pictures: Path | None = None,
+                 aliases: dict[str, str] | None = None) -> Report:
     """Write results.json, tables.md, the claims (dualcross.report.claims), the figures
     (dualcross.report.figures) and index.html (dualcross.report.page) under ``out_dir``, and the
     headline metrics to ``headline_path`` when given.
@@ -637,7 +678,7 @@ def write_report(metric_files: list[Path], out_dir: Path, context: dict, *, head
 
     out_dir = Path(out_dir)
     missing = [Path(f) for f in metric_files if not Path(f).is_file()]
-    per_seed = collect([f for f in metric_files if Path(f).is_file()])
+    per_seed = collect([f for f in metric_files if Path(f).is_file()], aliases)
     records = per_seed + aggregate(per_seed)
     out_dir.mkdir(parents=True, exist_ok=True)
     outputs = {"results": out_dir / "results.json", "tables": out_dir / "tables.md",
