@@ -276,12 +276,17 @@ def main(argv: list[str] | None = None) -> int:
     if argv[:1] == ["exp-run"]:                     # everything after it goes to `dvc exp run`
         rest = argv[1:]
         raw = apply_overrides(_raw(Path("params.yaml")), _sets(rest))
+        before = Path(RUNS_FILE).read_text() if Path(RUNS_FILE).is_file() else None
         try:
             changed = sync(Path("params.yaml"), Path(RUNS_FILE), raw)
         except TablesError as err:
             raise SystemExit(str(err)) from None
         print(f"{RUNS_FILE}: {'updated' if changed else 'unchanged'}; {summary(runs_of_params(raw), raw['tables'])}")
-        return subprocess.run([sys.executable, "-m", "dvc", "exp", "run", *rest]).returncode
+        code = subprocess.run([sys.executable, "-m", "dvc", "exp", "run", *rest]).returncode
+        if before is not None and any(a in ("--queue", "--temp") for a in rest):
+            # the experiment took its copy; the workspace keeps the params.yaml it had, and its run list
+            Path(RUNS_FILE).write_text(before)
+        return code
     ap = argparse.ArgumentParser(prog="python -m dualcross.tables", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("command", choices=("sync", "show", "check"),

@@ -160,3 +160,35 @@ def test_dvc_yaml_has_a_density_cache_stage_only_when_the_table_is_chosen(tmp_pa
     assert sorted(s for s in listed if s.startswith("depth_gt_sweeps")) == [
         f"depth_gt_sweeps@sweeps{k}" for k in (1, 2, 4, 5)]
     assert "student@day2night-dualcross-0-sweeps4" in listed and "teacher@day2night-input_fusion-0-sweeps1" in listed
+
+
+def test_exp_run_updates_runs_yaml_and_queues_the_experiment_with_it(tmp_path):
+    """`python -m dualcross.tables exp-run --queue -S ...` in a repository: DVC queues an
+    experiment whose params and runs.yaml agree, and the workspace keeps its own (nothing is trained)."""
+    root = tmp_path / "repo"
+    root.mkdir()
+    for name in ("dvc.yaml", "params.yaml", "runs.yaml"):
+        shutil.copy(REPO / name, root / name)
+    env = {**__import__("os").environ, "PYTHONPATH": str(REPO), "DVC_NO_ANALYTICS": "1"}
+
+    def run(*cmd):
+        out = subprocess.run(list(cmd), cwd=root, env=env, capture_output=True, text=True)
+        assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
+        return out.stdout + out.stderr
+    run("git", "init", "-q")
+    run(sys.executable, "-m", "dvc", "init", "-q")
+    run("git", "add", "-A")
+    run("git", "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "base")
+    out = run(sys.executable, "-m", "dualcross.tables", "exp-run", "--queue", "-S", "tables=[ablation_modules]",
+              "-S", "seeds=[0]")
+    assert "runs.yaml: updated; tables ablation_modules: 1 teacher, 6 student and 6 evaluation runs" in out
+    assert "Queued experiment" in out
+    status = run(sys.executable, "-m", "dvc", "queue", "status")
+    assert "Queued" in status
+    # the queued experiment carries the new run list; the workspace keeps its own params and list
+    assert (root / "runs.yaml").read_text() == (REPO / "runs.yaml").read_text()
+    rev = run("git", "for-each-ref", "--format=%(objectname)", "refs/exps").split()[-1]
+    queued = yaml.safe_load(run("git", "show", f"{rev}:runs.yaml"))["runs"]
+    assert sorted(queued["student"]) == sorted(f"day2night-{m}-0" for m in (
+        "lss", "lss_dp", "wide_aug", "vanilla_da", "depth_supv_da", "dualcross"))
+    assert yaml.safe_load(run("git", "show", f"{rev}:params.yaml"))["tables"] == ["ablation_modules"]
