@@ -92,7 +92,7 @@ data:
     color_jitter: [0.2, 0.2, 0.2, 0.1]
     ncams_train: 5
   depth_distribution: count
-  fov_match: true
+  fov_match: true               # a method can opt out (dualcross.train.methods: the scale ablation)
 
 # ---- model, training, evaluation, methods, tracking (stages teacher / student / evaluate) ------
 # Top level = the paper's setting (Sec. 4 Implementation Details); profiles override below.
@@ -270,7 +270,8 @@ profiles:
         ncams_train: 5            # official code train.py (5 of the 6 cameras, LSS's camera dropout)
       depth_distribution: count   # paper Sec. 3.2 and appendix B (the official code's `+=` gives `uniform`)
       fov_match: true             # paper appendix B "Solving Scale Problem" (nuScenes->Lyft; not in the
-                                  # official code); here on every method of both cross-dataset shifts
+                                  # official code); on every method of both cross-dataset shifts but the
+                                  # scale ablation's variants (a method's fov_match: False)
     model:
       encoder: efficientnet_b0    # paper Sec. 4
       encoder_weights: weights/efficientnet_b0.pth   # paper Sec. 4: ImageNet-pretrained; a local

@@ -118,8 +118,9 @@ PAPER: dict[str, Setting] = {
 }
 
 ALWAYS: dict[str, str] = {
-    "data.fov_match": "on for every method of both cross-dataset shifts (nuScenes <-> Lyft); the "
-                      "paper shows it for its model on nuScenes->Lyft",
+    "data.fov_match": "on for every method of both cross-dataset shifts (nuScenes <-> Lyft) but the "
+                      "scale ablation's variants without it (methods dualcross_no_fov, "
+                      "dualcross_no_scale_fov); the paper shows it for its model on nuScenes->Lyft",
     "data.augment.resize_lim": "relative to each camera's fit scale: Lyft trains around its own val "
                                "scale (the official code's absolute scales miss it)",
     "wide_aug.resize_lim": "not recorded by the paper; ours is a guess, log-symmetric around 1",
