@@ -106,7 +106,9 @@ TABLES: dict[str, TableRuns] = {
 }
 # tables of the paper whose runs are not built yet, and what they need
 PLANNED: dict[str, str] = {
-    "severity_dial": "worlds at night / rain severities 0-1",
+    "severity_dial": "worlds at night / rain severities 0, 0.25, 0.5, 0.75, 1 (world.illumination / weather), "
+                     "their caches, and students that read source from the main cache and target from a "
+                     "severity's (the teachers and source-only students are shared)",
     "detection_msds": "the detection stages (dualcross.detection: head and devkit evaluation exist)",
     "detection_ms": "the detection stages (dualcross.detection: head and devkit evaluation exist)",
 }
