@@ -131,7 +131,8 @@ def test_figures(runs):
 def test_tables_wording(runs):
     tables = (runs[0] / "tables.md").read_text()
     assert "tab:" not in tables
-    assert "not implemented: no `monolayout` in `dualcross.train.methods` yet" in tables
+    assert "not implemented: needs a segmentation student on a frozen pretrained depth network" in tables
+    assert "not chosen: the table `baselines` runs it: `python -m dualcross.tables exp-run -S 'tables=[main,baselines]'`" in tables
     assert "Not configured: add `dry2rain` to `shifts` in params.yaml, then `dvc repro`" in tables
     assert "not configured: add `wide_aug` to `methods` in params.yaml, then `dvc repro`" in tables
     assert "not run yet: `dvc repro evaluate@day2night-bn_adapt-0 evaluate@day2night-bn_adapt-1`" in tables
