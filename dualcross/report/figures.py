@@ -270,14 +270,17 @@ def density_figure(records: list[dict], context: dict, out: Path) -> Shown:
         fig = Figure(figsize=(13.0, 4.6), dpi=DPI, layout="constrained")
         axes = fig.subplots(1, 3, sharex=True)
         for ax, cls in zip(axes, ("vehicle", "road", "lane")):
+            top = 1.0
             for i, method in enumerate(density["methods"]):
                 pts = [(k, lookup.aggregate(shift, density_method(method, k, density["default"]), cls)) for k in sweeps]
                 pts = [(k + 0.06 * (i - 1.5), a) for k, a in pts if a]
                 if not pts:
                     continue
+                top = max([top] + [a["value"] + (a["ci95"] or 0.0) for _, a in pts])
                 ax.errorbar([k for k, _ in pts], [a["value"] for _, a in pts], yerr=[a["ci95"] or 0.0 for _, a in pts],
                             marker="o", capsize=3, color=colour(method), label=method_label(method))
             ax.set_title(cls)
+            ax.set_ylim(0, top * 1.1)
             ax.set_xticks(sweeps)
             ax.set_xlabel("aggregated LiDAR sweeps")
             ax.grid(True, alpha=0.3)
