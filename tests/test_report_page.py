@@ -134,7 +134,10 @@ def test_tables_wording(runs):
     assert "not implemented: needs a segmentation student on a frozen pretrained depth network" in tables
     assert "not chosen: the table `baselines` runs it: `python -m dualcross.tables exp-run -S 'tables=[main,baselines]'`" in tables
     assert "Not configured: add `dry2rain` to `shifts` in params.yaml, then `dvc repro`" in tables
-    assert "not configured: add `wide_aug` to `methods` in params.yaml, then `dvc repro`" in tables
+    # wide_aug is no method of these params, but a table that runs it on day2night would fill the cell
+    assert "not chosen: the table `ablation_modules` runs it: `python -m dualcross.tables exp-run -S " \
+           "'tables=[main,ablation_modules]'`" in tables
+    assert "not configured: add `input_fusion_teacher` to `methods` in params.yaml, then `dvc repro`" in tables
     assert "not run yet: `dvc repro evaluate@day2night-bn_adapt-0 evaluate@day2night-bn_adapt-1`" in tables
     assert "n = 1 of 2, not run yet: `dvc repro evaluate@nuscenes2lyft-bn_adapt-1`" in tables
     for line in tables.splitlines():

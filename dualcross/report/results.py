@@ -292,21 +292,23 @@ def why_missing(method: str, shift: str, context: dict, lookup: "Lookup | None" 
     from dualcross.train.methods import METHODS
     if method not in METHODS:
         return Cell(f"not implemented: no `{method}` in `dualcross.train.methods` yet", "not_implemented")
-    configured = {tuple(p) for p in context.get("configured", ())}
-    if (shift, method) not in configured:       # no chosen table runs it (dualcross.tables)
+    # the (shift, method) pairs the chosen tables run (dualcross.tables); without the key, the main table's
+    configured = ({tuple(p) for p in context["configured"]} if "configured" in context
+                  else {(s, m) for s in context["shifts"] for m in context["methods"]})
+    if (shift, method) not in configured:       # no chosen table runs it
         from dualcross.tables import TABLES
-        owners = [t for t, runs in TABLES.items() if t != "main" and shift in (
-            runs.shifts if runs.shifts is not None else context["shifts"]) and method in (runs.methods or ())]
-        if owners and method not in context["methods"]:
+        owners = [t for t, runs in TABLES.items()
+                  if shift in (runs.shifts if runs.shifts is not None else context["shifts"])
+                  and method in (runs.methods if runs.methods is not None else context["methods"])]
+        if owners:
             chosen = ",".join(list(context.get("tables", ["main"])) + owners[:1])
             return Cell(f"not chosen: the table `{owners[0]}` runs it: "
                         f"`python -m dualcross.tables exp-run -S 'tables=[{chosen}]'`", "not_configured")
         if shift not in context["shifts"]:
             return Cell(f"not configured: add `{shift}` to `shifts` in params.yaml, then `dvc repro`",
                         "not_configured")
-        if method not in context["methods"]:
-            return Cell(f"not configured: add `{method}` to `methods` in params.yaml, then `dvc repro`",
-                        "not_configured")
+        return Cell(f"not configured: add `{method}` to `methods` in params.yaml, then `dvc repro`",
+                    "not_configured")
     ran = lookup.ran_seeds(shift, method) if lookup is not None else set()
     missing = [s for s in context["seeds"] if s not in ran]
     if not missing:      # it ran, but its metrics have no value for this class
