@@ -202,10 +202,10 @@ def run(root: Path, jobs: int, dry: bool = False) -> int:
     from tqdm import tqdm
     os.chdir(root)
     if (root / "params.yaml").is_file():         # the run list of the chosen tables (dualcross.tables)
-        from dualcross.tables import TablesError, runs_of_params, summary, sync
+        from dualcross.tables import TablesError, read_params_tree, runs_of_params, summary, sync
         try:
-            changed = sync(root / "params.yaml", root / "runs.yaml")
-            raw = __import__("yaml").safe_load((root / "params.yaml").read_text())
+            raw = read_params_tree(root / "params.yaml")
+            changed = sync(root / "params.yaml", root / "runs.yaml", raw)
             print(f"runner: runs.yaml {'updated' if changed else 'up to date'}: "
                   f"{summary(runs_of_params(raw), raw['tables'])}")
         except (TablesError, KeyError) as err:

@@ -202,14 +202,15 @@ def render(all_runs: dict[str, dict]) -> str:
     return HEADER + yaml.safe_dump({"runs": all_runs}, sort_keys=False, width=120)
 
 
-def _raw(params_path: Path) -> dict:
+def read_params_tree(params_path: Path) -> dict:
+    """params.yaml as a tree, read as DVC reads it (YAML 1.2 floats)."""
     from dualcross.config import Yaml12Loader
     return yaml.load(Path(params_path).read_text(), Loader=Yaml12Loader)
 
 
 def sync(params_path: Path, runs_path: Path, raw: dict | None = None) -> bool:
     """Write runs.yaml for the params; True when it changed."""
-    text = render(runs_of_params(_raw(params_path) if raw is None else raw))
+    text = render(runs_of_params(read_params_tree(params_path) if raw is None else raw))
     runs_path = Path(runs_path)
     if runs_path.is_file() and runs_path.read_text() == text:
         return False
@@ -277,7 +278,7 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["exp-run"]:                     # everything after it goes to `dvc exp run`
         rest = argv[1:]
-        raw = apply_overrides(_raw(Path("params.yaml")), _sets(rest))
+        raw = apply_overrides(read_params_tree(Path("params.yaml")), _sets(rest))
         before = Path(RUNS_FILE).read_text() if Path(RUNS_FILE).is_file() else None
         try:
             changed = sync(Path("params.yaml"), Path(RUNS_FILE), raw)
@@ -297,7 +298,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--params", default="params.yaml")
     ap.add_argument("--runs", default=RUNS_FILE)
     args = ap.parse_args(argv)
-    raw = _raw(Path(args.params))
+    raw = read_params_tree(Path(args.params))
     try:
         if args.command == "sync":
             changed = sync(Path(args.params), Path(args.runs), raw)

@@ -9,6 +9,7 @@ import torch
 
 from dualcross.model.monolayout import LAYOUT_CELLS, MonoLayoutNet
 from tests.test_model_network import CFG, FINAL_DIM, GRID, make_batch
+from tests.test_train_loop import Recorder
 
 
 def net() -> MonoLayoutNet:
@@ -89,12 +90,6 @@ def test_monolayout_shapes_and_a_training_step_on_the_smoke_world(smoke_world, t
                           tmp_path / "run", seed=0)
     assert info["network"] == "monolayout" and setup.weights.adv == params.lambda_adv
 
-    class Log:
-        def resume(self, step):
-            pass
-
-        def log_step(self, step, values):
-            self.values = values
-    log = Log()
-    assert train(setup, log, stop_after=2).steps == 2 and {"L_GT", "L_adv"} <= set(log.values)
-    assert np.isfinite(log.values["L_adv"])
+    log = Recorder()
+    assert train(setup, log, stop_after=2).steps == 2 and {"L_GT", "L_adv"} <= set(log.rows[-1][1])
+    assert np.isfinite(log.rows[-1][1]["L_adv"])

@@ -12,6 +12,7 @@ from dualcross.geometry import BevGrid
 from dualcross.model.lift import frustum_to_ego
 from dualcross.model.oft import OftNet, project
 from tests.test_model_network import CFG, FINAL_DIM, GRID, make_batch
+from tests.test_train_loop import Recorder
 
 STRIDE = 8
 
@@ -126,11 +127,5 @@ def test_oft_trains_a_step_on_the_smoke_world(smoke_world, tmp_path):
     setup, info = prepare(params, "oft", "day2night", smoke_world.splits, smoke_world.cache, tmp_path / "run", seed=0)
     assert info["network"] == "oft"
 
-    class Log:
-        def resume(self, step):
-            pass
-
-        def log_step(self, step, values):
-            self.values = values
-    log = Log()
-    assert train(setup, log, stop_after=2).steps == 2 and np.isfinite(log.values["L_GT"])
+    log = Recorder()
+    assert train(setup, log, stop_after=2).steps == 2 and np.isfinite(log.rows[-1][1]["L_GT"])

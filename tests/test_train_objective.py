@@ -19,6 +19,7 @@ from dualcross.model.spec import ModelConfig
 from dualcross.train.methods import METHODS, get_method
 from dualcross.train.objective import LossWeights, TrainedModel, build_heads, freeze_teacher, objective
 from dualcross.train.schedules import grl_coefficient, learning_rate
+from tests.test_train_loop import Recorder
 
 FINAL_DIM = (32, 88)
 GRID = GridConfig(xbound=(-16.0, 16.0, 1.0), ybound=(-16.0, 16.0, 1.0), zbound=(-10.0, 10.0, 20.0),
@@ -290,16 +291,10 @@ def test_the_ablation_variants_train_a_step(smoke_world, smoke_teacher, tmp_path
     setup, _ = prepare(params, method, smoke_teacher.shift, smoke_world.splits, smoke_world.cache, tmp_path / "run",
                        smoke_teacher.run_dir, seed=0)
 
-    class Log:
-        def resume(self, step):
-            pass
-
-        def log_step(self, step, values):
-            self.values = values
-    log = Log()
+    log = Recorder()
     result = train(setup, log, stop_after=1)
-    assert result.steps == 1 and {"L_GT", "L_T", "L_dp", "L_D1", "L_D2"} <= set(log.values)
-    assert all(math.isfinite(v) for v in log.values.values())
+    assert result.steps == 1 and {"L_GT", "L_T", "L_dp", "L_D1", "L_D2"} <= set(log.rows[-1][1])
+    assert all(math.isfinite(v) for v in log.rows[-1][1].values())
 
 
 def test_a_method_without_fov_matching_trains_and_is_evaluated_without_it(smoke_world, smoke_teacher, tmp_path):

@@ -27,7 +27,7 @@ from dualcross.config import GridConfig
 from dualcross.data.batch import Batch
 from dualcross.model.bev_decoder import BevDecoder
 from dualcross.model.encoders import CameraEncoder
-from dualcross.model.network import NetOutput
+from dualcross.model.network import CameraBevNet, NetOutput
 from dualcross.model.spec import ModelConfig
 
 LAYOUT_CELLS = 32
@@ -57,7 +57,7 @@ class LayoutDecoder(nn.Module):
         return self.up(x)                                                           # (M, C, L, L)
 
 
-class MonoLayoutNet(nn.Module):
+class MonoLayoutNet(CameraBevNet):
     """Batch -> NetOutput, the interface of LiftSplatNet (no depth logits)."""
 
     def __init__(self, cfg: ModelConfig, grid: GridConfig, final_dim: tuple[int, int], num_classes: int) -> None:
@@ -75,14 +75,6 @@ class MonoLayoutNet(nn.Module):
         ys = grid.ybound[0] + (torch.arange(ny, dtype=torch.float32) + 0.5) * grid.ybound[2]
         self.register_buffer("cells", torch.stack(torch.meshgrid(xs, ys, indexing="ij"), -1), persistent=False)
         self.num_classes = num_classes
-
-    @property
-    def bev_feature_channels(self) -> int:
-        return self.decoder.feature_channels
-
-    @property
-    def image_feature_channels(self) -> int:
-        return self.encoder.neck_channels
 
     def sampling_grid(self, batch: Batch) -> tuple[torch.Tensor, torch.Tensor]:
         """(grid (B*N, X, Y, 2) for grid_sample into each camera's layout, covered (B, N, X, Y) bool)."""
@@ -108,8 +100,7 @@ class MonoLayoutNet(nn.Module):
         return torch.stack([gx, gy], -1).flatten(0, 1), covered
 
     def forward(self, batch: Batch) -> NetOutput:
-        assert tuple(batch.images.shape[-2:]) == self.final_dim, \
-            f"images {tuple(batch.images.shape)} vs final_dim {self.final_dim}"
+        self.check_input(batch)
         b, n = batch.images.shape[:2]
         _, _, neck = self.encoder(batch.images.flatten(0, 1))
         layouts = self.layout(neck)                                                 # (B*N, C, L, L)

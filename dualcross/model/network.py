@@ -121,6 +121,24 @@ class LiftSplatMember(nn.Module):
         return features.unflatten(0, (batch_size, cams)), depth_logits, neck  # (B, N, D, fH, fW, C)
 
 
+class CameraBevNet(nn.Module):
+    """What the single-network baselines (OFT, MonoLayout) share: one camera encoder, one BEV
+    decoder, the discriminator input sizes and the input-size check. Subclasses set
+    ``encoder``, ``decoder`` and ``final_dim``."""
+
+    @property
+    def bev_feature_channels(self) -> int:
+        return self.decoder.feature_channels
+
+    @property
+    def image_feature_channels(self) -> int:
+        return self.encoder.neck_channels
+
+    def check_input(self, batch: Batch) -> None:
+        assert tuple(batch.images.shape[-2:]) == self.final_dim, \
+            f"images {tuple(batch.images.shape)} vs final_dim {self.final_dim}"
+
+
 class LiftSplatNet(nn.Module):
     """Batch -> NetOutput. ``final_dim`` is the (H, W) of the augmented input images."""
 

@@ -26,7 +26,7 @@ from dualcross.data.batch import Batch
 from dualcross.geometry import BevGrid
 from dualcross.model.bev_decoder import BevDecoder
 from dualcross.model.encoders import CameraEncoder
-from dualcross.model.network import NetOutput
+from dualcross.model.network import CameraBevNet, NetOutput
 from dualcross.model.spec import ModelConfig
 
 OFT_HEIGHTS = (-1.0, 3.0, 1.0)      # z from, to, step (m, ego frame): 4 layers over the road's objects
@@ -63,7 +63,7 @@ def integral_image(features: torch.Tensor) -> torch.Tensor:
     return nn.functional.pad(ii, (1, 0, 1, 0))
 
 
-class OftNet(nn.Module):
+class OftNet(CameraBevNet):
     """Batch -> NetOutput, the interface of LiftSplatNet (no depth logits)."""
 
     def __init__(self, cfg: ModelConfig, grid: GridConfig, final_dim: tuple[int, int], num_classes: int,
@@ -81,14 +81,6 @@ class OftNet(nn.Module):
                                       nn.BatchNorm2d(cfg.context_channels), nn.ReLU(inplace=True))
         self.decoder = BevDecoder(cfg.context_channels, num_classes, cfg.bev_decoder)
         self.num_classes = num_classes
-
-    @property
-    def bev_feature_channels(self) -> int:
-        return self.decoder.feature_channels
-
-    @property
-    def image_feature_channels(self) -> int:
-        return self.encoder.neck_channels
 
     def voxel_boxes(self, batch: Batch) -> tuple[torch.Tensor, torch.Tensor]:
         """(boxes (B, N, V, 4) long, seen (B, N, V) bool) of every voxel V = X Y Z in every camera."""
@@ -118,8 +110,7 @@ class OftNet(nn.Module):
         return boxes, (in_front & overlaps).reshape(b, n, -1)
 
     def forward(self, batch: Batch) -> NetOutput:
-        assert tuple(batch.images.shape[-2:]) == self.final_dim, \
-            f"images {tuple(batch.images.shape)} vs final_dim {self.final_dim}"
+        self.check_input(batch)
         _, context, neck = self.encoder(batch.images.flatten(0, 1))                # (B*N, C, fH, fW)
         bev = self.voxel_features(context, batch)                                  # (B, C*Z, X, Y)
         logits, bev_feature = self.decoder(self.collapse(bev))

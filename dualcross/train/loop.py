@@ -199,7 +199,7 @@ def train_step(setup: RunSetup, optimizer: torch.optim.Optimizer, source: Batch,
     if not setup.train.alternate or target is None:
         with setup.autocast():
             loss, parts = module(source, target)
-        _check_finite(parts, step, setup.dist)
+        values = _check_finite(parts, step, setup.dist)
         norm = _optimizer_step(setup, optimizer, loss)
     else:
         with setup.autocast():
@@ -218,7 +218,7 @@ def train_step(setup: RunSetup, optimizer: torch.optim.Optimizer, source: Batch,
             _optimizer_step(setup, optimizer, tgt_loss)
             tgt = {k: v for k, v in tgt.items() if k != "loss"}
             parts = {**add_parts(src, tgt), "loss": src_loss.detach() + tgt_loss.detach()}
-    values = distributed.mean_values({key: float(value.detach()) for key, value in parts.items()}, setup.dist)
+        values = distributed.mean_values({key: float(value.detach()) for key, value in parts.items()}, setup.dist)
     values["grad_norm"] = norm
     if not math.isfinite(norm):
         raise DivergenceError(f"diverged at step {step}: the gradient norm is {norm} "
@@ -230,11 +230,14 @@ def _describe(values: dict[str, float]) -> str:
     return ", ".join(f"{k}={v:.4g}" for k, v in values.items())
 
 
-def _check_finite(parts: dict[str, torch.Tensor], step: int, dist: distributed.Dist = distributed.SINGLE) -> None:
+def _check_finite(parts: dict[str, torch.Tensor], step: int,
+                  dist: distributed.Dist = distributed.SINGLE) -> dict[str, float]:
+    """The parts as floats (means over the ranks); DivergenceError when one is not finite."""
     values = distributed.mean_values({k: float(v.detach()) for k, v in parts.items()}, dist)
     bad = [k for k, v in values.items() if not math.isfinite(v)]
     if bad:
         raise DivergenceError(f"diverged at step {step}: non-finite {', '.join(bad)} ({_describe(values)})")
+    return values
 
 
 def check_loss_scale(values: dict[str, float], reference: float, ratio: float, step: int) -> None:
