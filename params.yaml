@@ -17,6 +17,13 @@ lambda_D2: 0.01
 # The MonoLayout baseline's adversarial layout prior L_adv (not a DualCross term; our choice, not
 # stated by the DualCross paper): discriminator of BEV layouts behind the gradient reversal.
 lambda_adv: 0.01
+# The MonoDistill baseline of the detection tables (Chong et al. 2022, extended to six cameras on the
+# BEV feature as the DualCross paper did; dualcross.detection.distill): scene-level affinity
+# distillation L_sf, object-level feature distillation L_of and object-level response distillation
+# L_or from the LiDAR teacher detector. Weights 1: our choice, not a value of either paper.
+lambda_sf: 1.0
+lambda_of: 1.0
+lambda_or: 1.0
 
 # The domain shifts to build (and later train and evaluate).
 shifts: [day2night, dry2rain, boston2singapore, nuscenes2lyft]   # also: lyft2nuscenes
@@ -166,6 +173,20 @@ tables: [main]
 # paper does not record its range; this one is log-symmetric (x0.75 .. x1.33) around 1.
 wide_aug:
   resize_lim: [0.75, 1.33]
+
+# 3D detection (tables detection_msds, detection_ms; stages train_det / evaluate_det): a CenterPoint-style
+# centre-heatmap head on the BEV feature of any network role (dualcross.detection.centerhead), scored
+# by the nuScenes devkit's DetectionEval. Training steps, batch sizes and optimiser are train's.
+detection:
+  classes: [car, truck, bus, trailer, construction_vehicle, pedestrian, motorcycle, bicycle, traffic_cone,
+            barrier]              # the ten nuScenes detection classes (mAP and NDS average over all ten)
+  head_channels: 64
+  min_radius: 2                   # CenterPoint's
+  max_objects: 128
+  box_weight: 0.25                # CenterPoint's
+  max_boxes: 200
+  score_threshold: 0.05
+  eval_config: detection_cvpr_2019
 
 tracking:
   experiment: dualcross

@@ -1422,3 +1422,6 @@ runs:
       seed: 2
       cache: data/cache
       sweeps: 3
+  det_labels: {}
+  train_det: {}
+  evaluate_det: {}

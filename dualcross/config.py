@@ -383,6 +383,42 @@ class WideAugConfig:
 
 
 @dataclass(frozen=True)
+class DetectionConfig:
+    """3D detection (stages train_det / evaluate_det, dualcross.detection): the centre-heatmap head
+    on the BEV feature, its targets, decoding and the devkit's evaluation configuration."""
+
+    classes: list[str]              # nuScenes detection classes the head predicts (heatmap channels)
+    head_channels: int              # width of the head's shared and branch convolutions
+    min_radius: int                 # least Gaussian radius of a centre's heat, cells (CenterPoint: 2)
+    max_objects: int                # boxes per sample the targets keep
+    box_weight: float               # weight of the box L1 against the heatmap focal loss (CenterPoint: 0.25)
+    max_boxes: int                  # decoded boxes per sample (the devkit scores at most 500)
+    score_threshold: float          # decoded boxes below this heat are dropped
+    eval_config: str                # the devkit's DetectionConfig name (config_factory)
+
+    def validate(self, key: str) -> list[str]:
+        from dualcross.detection.classes import DETECTION_CLASSES   # stdlib-only
+        problems = []
+        unknown = [c for c in self.classes if c not in DETECTION_CLASSES]
+        if unknown or not self.classes or len(set(self.classes)) != len(self.classes):
+            problems.append(f"{key}.classes: expected distinct nuScenes detection classes "
+                            f"({', '.join(DETECTION_CLASSES)}), got {list(self.classes)}")
+        for name in ("head_channels", "min_radius", "max_objects", "max_boxes"):
+            if getattr(self, name) < 1:
+                problems.append(f"{key}.{name}: must be >= 1, got {getattr(self, name)}")
+        if self.max_boxes > 500:
+            problems.append(f"{key}.max_boxes: the devkit scores at most 500 boxes a sample, got {self.max_boxes}")
+        if self.box_weight < 0:
+            problems.append(f"{key}.box_weight: must be >= 0, got {self.box_weight}")
+        if not 0.0 <= self.score_threshold < 1.0:
+            problems.append(f"{key}.score_threshold: expected [0, 1), got {self.score_threshold}")
+        if self.eval_config not in ("detection_cvpr_2019",):
+            problems.append(f"{key}.eval_config: expected detection_cvpr_2019 (the nuScenes benchmark's), "
+                            f"got {self.eval_config!r}")
+        return problems
+
+
+@dataclass(frozen=True)
 class TrackingConfig:
     experiment: str                 # MLflow experiment (one per project)
     log_checkpoint: bool            # copy the checkpoint file into MLflow (else only its path)
@@ -397,6 +433,9 @@ class Params:
     lambda_D1: float
     lambda_D2: float
     lambda_adv: float               # MonoLayout's adversarial layout prior (the monolayout baseline only)
+    lambda_sf: float                # MonoDistill's scene-level (affinity) distillation (monodistill only)
+    lambda_of: float                # MonoDistill's object-level feature distillation
+    lambda_or: float                # MonoDistill's object-level response distillation
     shifts: list[str]
     source: SourceConfig
     world: WorldConfig
@@ -411,6 +450,7 @@ class Params:
     methods: list[str]
     tables: list[str]               # what dvc repro builds (dualcross.tables): main, ablation ids, or all
     wide_aug: WideAugConfig
+    detection: DetectionConfig
     tracking: TrackingConfig
     profiles: dict[str, dict]
 
@@ -429,13 +469,17 @@ class Params:
             problems.append("seeds: list at least one training seed")
         elif len(set(self.seeds)) != len(self.seeds) or min(self.seeds) < 0:
             problems.append(f"seeds: expected distinct non-negative integers, got {self.seeds}")
-        for name in ("lambda_T", "lambda_dp", "lambda_D1", "lambda_D2", "lambda_adv"):
+        for name in ("lambda_T", "lambda_dp", "lambda_D1", "lambda_D2", "lambda_adv", "lambda_sf", "lambda_of",
+                     "lambda_or"):
             if getattr(self, name) < 0:
                 problems.append(f"{name}: a loss weight must be >= 0, got {getattr(self, name)}")
         from dualcross.data.splits import SHIFTS  # local: config must not import torch-heavy modules
         for i, shift in enumerate(self.shifts):
             if shift not in SHIFTS:
                 problems.append(f"shifts[{i}]: unknown shift {shift!r}; known: {sorted(SHIFTS)}")
+            elif SHIFTS[shift].same_domain:
+                problems.append(f"shifts[{i}]: {shift!r} has no domain shift (the detection table detection_ms "
+                                f"uses it); the shift tables need a source and a target domain")
         from dualcross.train.methods import METHODS  # torch-free table
         for i, method in enumerate(self.methods):
             if method not in METHODS:

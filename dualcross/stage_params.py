@@ -56,6 +56,9 @@ def stage_params(params: Params) -> dict[str, dict]:
         "student": {**_pick(p, training),
                     "train": {k: v for k, v in train.items() if k not in TEACHER_ONLY}},
         "evaluate": _pick(p, ["eval"]),
+        # detection (stages train_det, evaluate_det): teachers and students in one stage kind
+        "train_det": {**_pick(p, training + ["detection"]), "train": dict(train)},
+        "evaluate_det": _pick(p, ["eval", "detection"]),
         "report": _pick(p, ["profile", "shifts", "methods", "seeds", "tables", "source.dataset"]),
     }
     weights = params.model.encoder_weights
@@ -63,7 +66,7 @@ def stage_params(params: Params) -> dict[str, dict]:
         # The trunk's weights file is read by training but is not a DVC dependency of its own:
         # its hash here makes a new file re-run the trainings (and only when it changes).
         digest = hashlib.sha256(Path(weights).read_bytes()).hexdigest()
-        for kind in ("teacher", "student"):
+        for kind in ("teacher", "student", "train_det"):
             out[kind]["encoder_weights_sha256"] = digest
     for name, method in METHODS.items():
         if method.kind != "teacher":
@@ -88,8 +91,8 @@ def trained_params(params: Params, kind: str) -> dict:
     its fingerprint: exactly the values of its stage file (data/params/<kind>.json), as a partial
     params tree. An edit of any other param (another profile, the DAG's lists, a loss weight the
     method does not use, tracking) leaves the checkpoint's bytes unchanged."""
-    if kind not in ("teacher", "student"):
-        raise ValueError(f"kind must be 'teacher' or 'student', got {kind!r}")
+    if kind not in ("teacher", "student", "train_det"):
+        raise ValueError(f"kind must be 'teacher', 'student' or 'train_det', got {kind!r}")
     return nest(stage_params(params)[kind])
 
 

@@ -29,13 +29,21 @@ lidar_density               day2night: dualcross, input_fusion_teacher, depth_su
                             (stage ``depth_gt_sweeps@sweeps<k>``, nuScenes only), its own teachers, and
                             run keys ``<shift>-<method>-<seed>-sweeps<k>``; the count of
                             ``depth_gt.nsweeps`` is the main runs themselves
+detection_msds              3D detection, singapore2boston: lss, monodistill, depth_supv_da, dualcross
+                            (stages ``det_labels``, ``train_det``, ``evaluate_det``)
+detection_ms                3D detection without a domain shift (nuscenes_trainval): monodistill and
+                            dualcross_no_da with EfficientNet-B0, dualcross_no_da with ResNet-50
 ==========================  =========================================================================
+
+**Detection runs** (DETECTION_TABLES) are their own stages: ``train_det@<shift>-<method>[-<encoder>]-<seed>``
+trains the LiDAR teacher detector (``<shift>-lidar_teacher-<seed>``) and the camera detectors,
+``evaluate_det@...`` scores each camera detector with the devkit, and ``det_labels@nuscenes`` writes
+the boxes they train on. ``<encoder>`` appears in a key when a row replaces ``model.encoder``.
 
 Every table runs every seed of ``seeds``. Teachers are the ones the chosen students need (a
 distilling method's teacher; the LiDAR teacher that ``lidar_teacher_on_target`` evaluates). Tables
-of the paper that need runs not built yet (OFT, MonoLayout, the depth-GT and teacher-signal
-ablations, the alignment-place and FoV rows, the separate-tasks table, the LiDAR-density figure,
-detection) are listed in ``PLANNED`` with what they need; asking for one is an error that says so.
+of the paper that need runs not built yet are listed in ``PLANNED`` with what they need; asking
+for one is an error that says so.
 
 **Why a file.** DVC cannot compute stages at parse time (no interpolation in ``vars``, no nested
 lookups, no conditional stages), so the run lists live in ``runs.yaml``, which dvc.yaml's
@@ -104,13 +112,61 @@ TABLES: dict[str, TableRuns] = {
                                                 "lidar_teacher_on_target"),
                                "target-val IoU against 1-5 aggregated LiDAR sweeps (a figure)", sweeps=(1, 2, 3, 4, 5)),
 }
+PROFILE_ENCODER = "profile"
+"""A detection row's ``encoder`` when it keeps ``model.encoder`` (the stage's --encoder value)."""
+
+
+@dataclass(frozen=True)
+class DetRow:
+    """One camera-detector row of a detection table: a method (dualcross.train.methods) trained
+    with the detection head, on ``model.encoder`` or on another trunk."""
+
+    method: str
+    encoder: str = PROFILE_ENCODER
+
+
+@dataclass(frozen=True)
+class DetectionTable:
+    """A detection table: its shift and its rows ({paper row id: DetRow}); ``not_run``: rows of the
+    paper that are not built, with the reason the report prints."""
+
+    shift: str
+    rows: dict[str, DetRow]
+    description: str
+    not_run: dict[str, str] | None = None
+
+
+DETECTION_TABLES: dict[str, DetectionTable] = {
+    "detection_msds": DetectionTable(
+        "singapore2boston",
+        {"lss": DetRow("lss"), "monodistill": DetRow("monodistill"), "depth_supv_da": DetRow("depth_supv_da"),
+         "dualcross": DetRow("dualcross")},
+        "3D detection under modality + domain shift, Singapore→Boston (mAP, NDS)"),
+    # No domain shift, so DualCross has no domain to align: its rows are the LiDAR-teacher
+    # distillation with L_dp (dualcross_no_da). MonoDistill runs on the EfficientNet-B0 trunk, so
+    # that the first two rows differ only in how they use the LiDAR teacher.
+    "detection_ms": DetectionTable(
+        "nuscenes_trainval",
+        {"monodistill": DetRow("monodistill", "efficientnet_b0"),
+         "dualcross_efficientnet": DetRow("dualcross_no_da", "efficientnet_b0"),
+         "dualcross_resnet50": DetRow("dualcross_no_da", "resnet50")},
+        "3D detection under modality shift only, nuScenes train→val (mAP, NDS)",
+        not_run={"set2set": "Set2Set is another detector architecture, a set-to-set transformer, not a training "
+                            "method of this framework's BEV networks; its paper number stands alone"}),
+}
+
+
+def det_key(shift: str, row: DetRow, seed: int) -> str:
+    """The stage key of a detection run: ``<shift>-<method>[-<encoder>]-<seed>``."""
+    middle = row.method if row.encoder == PROFILE_ENCODER else f"{row.method}-{row.encoder}"
+    return f"{shift}-{middle}-{seed}"
+
+
 # tables of the paper whose runs are not built yet, and what they need
 PLANNED: dict[str, str] = {
     "severity_dial": "worlds at night / rain severities 0, 0.25, 0.5, 0.75, 1 (world.illumination / weather), "
                      "their caches, and students that read source from the main cache and target from a "
                      "severity's (the teachers and source-only students are shared)",
-    "detection_msds": "the detection stages (dualcross.detection: head and devkit evaluation exist)",
-    "detection_ms": "the detection stages (dualcross.detection: head and devkit evaluation exist)",
 }
 
 
@@ -122,13 +178,13 @@ def expand(tables: list[str]) -> list[str]:
     """``tables`` with ``all`` replaced by every buildable table; an unknown or planned id is an error."""
     out: list[str] = []
     for t in tables:
-        names = list(TABLES) if t == "all" else [t]
+        names = [*TABLES, *DETECTION_TABLES] if t == "all" else [t]
         for name in names:
             if name in PLANNED:
                 raise TablesError(f"tables: {name!r} is not built yet: it needs {PLANNED[name]}")
-            if name not in TABLES:
-                raise TablesError(f"tables: {name!r} is not a table; known: all, {', '.join(TABLES)} "
-                                  f"(not built yet: {', '.join(PLANNED)})")
+            if name not in TABLES and name not in DETECTION_TABLES:
+                raise TablesError(f"tables: {name!r} is not a table; known: all, "
+                                  f"{', '.join([*TABLES, *DETECTION_TABLES])} (not built yet: {', '.join(PLANNED)})")
             if name not in out:
                 out.append(name)
     return out
@@ -146,13 +202,16 @@ def runs(tables: list[str], shifts: list[str], methods: list[str], seeds: list[i
     the density runs). ``default_sweeps`` is ``depth_gt.nsweeps``: a density run with that count
     is the main run itself."""
     pairs: dict[tuple[str, str, int], None] = {}       # (shift, method, sweeps; 0 = the main cache)
-    for name in expand(tables):
+    chosen = expand(tables)
+    for name in chosen:
+        if name in DETECTION_TABLES:
+            continue
         t = TABLES[name]
         for sweeps in (t.sweeps or (0,)):
             for shift in (t.shifts if t.shifts is not None else shifts):
                 for method in (t.methods if t.methods is not None else methods):
-                    if method not in METHODS or METHODS[method].kind == "teacher":
-                        raise TablesError(f"table {name!r}: {method!r} is not a student method of "
+                    if method not in METHODS or METHODS[method].kind == "teacher" or METHODS[method].detection_only:
+                        raise TablesError(f"table {name!r}: {method!r} is not a segmentation student method of "
                                           f"dualcross.train.methods")
                     pairs[(shift, method, 0 if sweeps == default_sweeps else sweeps)] = None
     shift_order = list(dict.fromkeys(list(shifts) + [s for s, _, _ in pairs]))
@@ -184,7 +243,41 @@ def runs(tables: list[str], shifts: list[str], methods: list[str], seeds: list[i
             student[key] = {"shift": shift, "method": method, "seed": seed, "teacher": dep, "cache": cache(sweeps)}
             evaluate[key] = {"shift": shift, "method": method, "seed": seed, "cache": cache(sweeps),
                              "sweeps": sweeps or default_sweeps}
-    return {"cache": caches, "teacher": teacher, "student": student, "evaluate": evaluate}
+    return {"cache": caches, "teacher": teacher, "student": student, "evaluate": evaluate,
+            **detection_runs([t for t in chosen if t in DETECTION_TABLES], seeds)}
+
+
+def detection_runs(tables: list[str], seeds: list[int]) -> dict[str, dict]:
+    """{"det_labels" | "train_det" | "evaluate_det": {stage key: item}} of the chosen detection
+    tables: per shift and seed the LiDAR teacher detector (when a row distils from it), then every
+    row's camera detector, each once."""
+    train: dict[str, dict] = {}
+    evaluate: dict[str, dict] = {}
+    for name in tables:
+        t = DETECTION_TABLES[name]
+        for row in t.rows.values():
+            method = METHODS.get(row.method)
+            if method is None or method.kind != "student" or method.trains_on != "source":
+                raise TablesError(f"table {name!r}: {row.method!r} is not a source-trained student method")
+    for name in tables:
+        t = DETECTION_TABLES[name]
+        for seed in seeds:
+            if any(METHODS[r.method].teacher for r in t.rows.values()):
+                key = f"{t.shift}-lidar_teacher-{seed}"
+                train[key] = {"shift": t.shift, "method": "lidar_teacher", "seed": seed, "encoder": PROFILE_ENCODER,
+                              "teacher": f"data/splits/{t.shift}.json", "objective": "data/params/train_det.json"}
+    for name in tables:
+        t = DETECTION_TABLES[name]
+        for row in t.rows.values():
+            for seed in seeds:
+                key = det_key(t.shift, row, seed)
+                needed = METHODS[row.method].teacher
+                teacher = f"data/det/train/{t.shift}-{needed}-{seed}" if needed else f"data/splits/{t.shift}.json"
+                train[key] = {"shift": t.shift, "method": row.method, "seed": seed, "encoder": row.encoder,
+                              "teacher": teacher, "objective": f"data/params/objective/{row.method}.json"}
+                evaluate[key] = {"shift": t.shift, "method": row.method, "seed": seed, "encoder": row.encoder}
+    labels = {"nuscenes": {"out": "data/det_labels"}} if train else {}
+    return {"det_labels": labels, "train_det": train, "evaluate_det": evaluate}
 
 
 def runs_of_params(raw: dict) -> dict[str, dict]:
@@ -231,8 +324,10 @@ def check(raw: dict, runs_path: Path) -> None:
 
 def summary(all_runs: dict[str, dict], tables: list[str]) -> str:
     caches = f", {len(all_runs['cache'])} extra LiDAR caches" if all_runs["cache"] else ""
+    det = (f"; detection: {len(all_runs['train_det'])} training and {len(all_runs['evaluate_det'])} evaluation runs"
+           if all_runs.get("train_det") else "")
     return (f"tables {', '.join(expand(tables))}: {len(all_runs['teacher'])} teacher, "
-            f"{len(all_runs['student'])} student and {len(all_runs['evaluate'])} evaluation runs{caches}")
+            f"{len(all_runs['student'])} student and {len(all_runs['evaluate'])} evaluation runs{caches}{det}")
 
 
 def _set(tree: dict, dotted: str, value) -> None:
@@ -309,6 +404,10 @@ def main(argv: list[str] | None = None) -> int:
         else:
             for name in expand(raw["tables"]):
                 one = runs_of_params({**raw, "tables": [name]})
+                if name in DETECTION_TABLES:
+                    print(f"{name:26s} {DETECTION_TABLES[name].description}: {len(one['train_det'])} detection "
+                          f"trainings, {len(one['evaluate_det'])} evaluations")
+                    continue
                 print(f"{name:26s} {TABLES[name].description}: {len(one['student'])} students, "
                       f"{len(one['teacher'])} teachers")
             print(summary(runs_of_params(raw), raw["tables"]) + " (each run once)")

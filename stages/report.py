@@ -50,9 +50,15 @@ def main(argv: list[str] | None = None) -> int:
     params = load(args.params)
     from dualcross.stage_params import stage_params
     from dualcross.tables import runs
-    evaluations = runs(list(params.tables), list(params.shifts), list(params.methods), list(params.seeds),
-                       params.depth_gt.nsweeps)["evaluate"]
+    all_runs = runs(list(params.tables), list(params.shifts), list(params.methods), list(params.seeds),
+                    params.depth_gt.nsweeps)
+    evaluations = all_runs["evaluate"]
     files = [Path(args.eval) / f"{key}.json" for key in evaluations]
+    from dualcross.report.results import det_method
+    from dualcross.tables import DETECTION_TABLES, PROFILE_ENCODER
+    det_files = {Path(args.eval) / "det" / f"{key}.json": det_method(e["method"], e["encoder"],
+                                                                     e["encoder"] == PROFILE_ENCODER)
+                 for key, e in all_runs["evaluate_det"].items()}
     configured = sorted({(e["shift"], e["method"]) for e in evaluations.values()})
     from dualcross.tables import TABLES, expand
     nsweeps = params.depth_gt.nsweeps
@@ -63,14 +69,17 @@ def main(argv: list[str] | None = None) -> int:
         density = {"shift": t.shifts[0], "methods": list(t.methods), "sweeps": list(t.sweeps), "default": nsweeps}
     context = {"shifts": list(params.shifts), "methods": list(params.methods), "seeds": list(params.seeds),
                "configured": configured, "tables": list(params.tables), "density": density,
+               "det_tables": [t for t in expand(list(params.tables)) if t in DETECTION_TABLES],
                "profile": params.profile, "dataset": params.source.dataset,
                "params_digest": params_digest(stage_params(params)["report"])}
     out = Path(args.out)
     report = write_report(files, out, context, headline_path=None if args.headline is None else Path(args.headline),
                           curves=None if args.curves is None else Path(args.curves),
-                          pictures=None if args.pictures is None else Path(args.pictures), aliases=aliases)
-    found = len(files) - len(report.missing)
-    lines = [f"report: {len(report.records)} records from {found} of {len(files)} evaluations"]
+                          pictures=None if args.pictures is None else Path(args.pictures), aliases=aliases,
+                          det_files=det_files)
+    total = len(files) + len(det_files)
+    found = total - len(report.missing)
+    lines = [f"report: {len(report.records)} records from {found} of {total} evaluations"]
     if report.missing:
         names = ", ".join(f.stem for f in report.missing[:3]) + (", ..." if len(report.missing) > 3 else "")
         lines.append(f"  not run yet: {len(report.missing)} evaluations ({names}); their cells say how to run them")

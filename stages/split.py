@@ -104,7 +104,9 @@ def main(argv: list[str] | None = None) -> int:
             m = build_manifest(scenes, SHIFTS[name], params.split.hold_out_source_val, lists, real)
         except ValueError as err:
             raise SplitError(f"shift {name}: {err}") from err
-        empty = [part for part in ("source_train", "target_train", "target_val") if not getattr(m, part)]
+        needed = ("source_train", "source_val") if SHIFTS[name].same_domain else ("source_train", "target_train",
+                                                                                   "target_val")
+        empty = [part for part in needed if not getattr(m, part)]
         if empty and name in params.shifts:
             part = empty[0]
             raise SplitError(f"shift {name} has an empty {part}; the data needs scenes of domain "

@@ -81,11 +81,14 @@ def test_manifests_of_the_synthetic_world(smoke_world):
         world_split.update({n: "train" for n in lists["train"]}, **{n: "val" for n in lists["val"]})
     for name in SHIFTS:
         m = json.loads((smoke_world.splits / f"{name}.json").read_text())
-        assert m["source_train"] and m["target_train"] and m["target_val"]
+        if SHIFTS[name].same_domain:         # no target: scored on source val
+            assert m["source_train"] and m["source_val"] and not m["target_train"] and not m["target_val"]
+        else:
+            assert m["source_train"] and m["target_train"] and m["target_val"]
         assert validate_manifest(m) == []
         # every part follows the world's own split: train parts hold train-region scenes only
         for part in ("source_train", "target_train"):
-            assert {world_split[n] for n in m[part]} == {"train"}, (name, part)
+            assert {world_split[n] for n in m[part]} == ({"train"} if m[part] else set()), (name, part)
         for part in ("source_val", "target_val"):
             assert {world_split[n] for n in m[part]} <= {"val"}, (name, part)
     b2s = json.loads((smoke_world.splits / "boston2singapore.json").read_text())

@@ -27,9 +27,12 @@ def changed(**edits) -> set[str]:
 
 
 def test_a_profile_override_reaches_only_the_stages_that_read_it():
-    assert changed(profiles__default__train__teacher_steps=500) == {"teacher"}
-    assert changed(profiles__default__train__student_steps=500) == {"student"}
-    assert changed(profiles__default__train__lr=1.0e-3) == {"teacher", "student"}
+    # train_det trains the detection tables' teachers and students in one stage kind
+    assert changed(profiles__default__train__teacher_steps=500) == {"teacher", "train_det"}
+    assert changed(profiles__default__train__student_steps=500) == {"student", "train_det"}
+    assert changed(profiles__default__train__lr=1.0e-3) == {"teacher", "student", "train_det"}
+    assert changed(detection__box_weight=0.5) == {"train_det", "evaluate_det"}
+    assert changed(detection__score_threshold=0.1) == {"train_det", "evaluate_det"}
 
 
 def test_a_loss_weight_reaches_only_the_methods_that_use_it():
@@ -39,7 +42,8 @@ def test_a_loss_weight_reaches_only_the_methods_that_use_it():
         return {f"objective/{m}" for m, method in METHODS.items() if term in method.terms}
     assert users("T") >= {"objective/dualcross", "objective/input_fusion_teacher"}
     assert "objective/lss" not in users("T") | users("dp") | users("D1") and users("adv") == {"objective/monolayout"}
-    for term, value in (("T", 0.5), ("D1", 0.2), ("dp", 0.1), ("adv", 0.5)):
+    assert users("sf") == users("of") == users("or") == {"objective/monodistill"}
+    for term, value in (("T", 0.5), ("D1", 0.2), ("dp", 0.1), ("adv", 0.5), ("sf", 0.5), ("or", 2.0)):
         assert changed(**{f"lambda_{term}": value}) == users(term), term
 
 
@@ -49,7 +53,7 @@ def test_tracking_and_the_lists_train_nothing():
     assert changed(methods=["lss", "dualcross"]) == {"report"}
     assert changed(tables=["main", "depth_supervision"]) == {"report"}
     assert changed(eval__pictures=2) == set()                # the default profile sets its own
-    assert changed(profiles__default__eval__pictures=2) == {"evaluate"}
+    assert changed(profiles__default__eval__pictures=2) == {"evaluate", "evaluate_det"}
 
 
 def test_world_changes_reach_the_world_only():

@@ -65,7 +65,8 @@ def test_unknown_and_planned_tables_are_refused_by_the_params_check(tmp_path):
     from dualcross.config import ConfigError, load
     assert expand(["all"]) == ["main", "baselines", "lyft2nuscenes", "ablation_modules", "naive_lidar_supervision",
                                "mixed_domain", "depth_supervision", "teacher_supervision", "different_domain_gaps",
-                               "scale_fov", "complexity", "separate_tasks", "lidar_density"]
+                               "scale_fov", "complexity", "separate_tasks", "lidar_density", "detection_msds",
+                               "detection_ms"]
     with pytest.raises(TablesError, match="'severity_dial' is not built yet: it needs worlds at night"):
         expand(["severity_dial"])
     raw = yaml.safe_load((REPO / "params.yaml").read_text())

@@ -78,8 +78,9 @@ def test_unknown_method_raises_naming_the_known_ones():
 
 def test_method_weights_come_from_the_top_level_lambdas_and_zero_elsewhere():
     params = type("P", (), {"lambda_T": 0.5, "lambda_dp": 0.05, "lambda_D1": 0.1, "lambda_D2": 0.01})()
-    assert get_method("dualcross").weights(params) == {"GT": 1.0, "T": 0.5, "dp": 0.05, "D1": 0.1, "D2": 0.01, "adv": 0.0}
-    assert get_method("lss").weights(params) == {"GT": 1.0, "T": 0.0, "dp": 0.0, "D1": 0.0, "D2": 0.0, "adv": 0.0}
+    off = {"adv": 0.0, "sf": 0.0, "of": 0.0, "or": 0.0}
+    assert get_method("dualcross").weights(params) == {"GT": 1.0, "T": 0.5, "dp": 0.05, "D1": 0.1, "D2": 0.01, **off}
+    assert get_method("lss").weights(params) == {"GT": 1.0, "T": 0.0, "dp": 0.0, "D1": 0.0, "D2": 0.0, **off}
     assert get_method("depth_supv_da").weights(params)["T"] == 0.0
     assert not get_method("wide_aug").uses_target and get_method("vanilla_da").uses_target
 

@@ -26,6 +26,8 @@ class Batch:
     tokens:       list of B sample tokens
     depth_target: (B, N, D, fH, fW) float32 or None: the student's L_dp target when a method asks
                   for another distribution than depth_gt's (the depth-GT ablation); None: depth_gt
+    boxes:        detection training targets (dualcross.detection.centerhead.Targets, CPU tensors) of a
+                  detection run's source batches, else None
     """
 
     images: torch.Tensor
@@ -41,6 +43,7 @@ class Batch:
     lidar_paint: torch.Tensor | None
     tokens: list[str]
     depth_target: torch.Tensor | None = None
+    boxes: object | None = None
 
     def to(self, device: torch.device | str, non_blocking: bool = False) -> "Batch":
         moved = {}

@@ -95,6 +95,12 @@ class Shift:
     target: str
     phases: tuple[str, ...] = ()     # progressive target domains before the full target
 
+    @property
+    def same_domain(self) -> bool:
+        """No domain shift (the modality-shift-only detection table): the target parts are empty
+        and evaluation is on the source domain's val part."""
+        return self.source == self.target
+
 
 SHIFTS = {
     "day2night": Shift("day2night", "day", "night"),
@@ -102,6 +108,10 @@ SHIFTS = {
     "boston2singapore": Shift("boston2singapore", "boston", "singapore", phases=("singapore_day",)),
     "nuscenes2lyft": Shift("nuscenes2lyft", "nuscenes", "lyft"),
     "lyft2nuscenes": Shift("lyft2nuscenes", "lyft", "nuscenes"),
+    # the detection tables' shifts: Singapore -> Boston (the reverse of the segmentation city shift)
+    # and no domain shift at all, nuScenes train -> nuScenes val (modality shift only)
+    "singapore2boston": Shift("singapore2boston", "singapore", "boston"),
+    "nuscenes_trainval": Shift("nuscenes_trainval", "nuscenes", "nuscenes"),
 }
 
 
@@ -157,6 +167,8 @@ def build_manifest(scenes: list[SceneInfo], shift: Shift, hold_out_source_val: b
     src_train, src_val = split_domain(scenes, shift.source, lists, real)
     if not hold_out_source_val and shift.source not in DATASET_DOMAINS:
         src_train, src_val = sorted(src_train + src_val), []
+    if shift.same_domain:           # no target: evaluation is on source_val
+        return Manifest(shift.name, shift.source, shift.target, src_train, src_val, [], [], {})
     tgt_train, tgt_val = split_domain(scenes, shift.target, lists, real)
     phases = {}
     for phase in shift.phases:

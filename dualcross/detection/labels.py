@@ -24,8 +24,7 @@ from pyquaternion import Quaternion
 from dualcross.data.devkit import DriveData
 from dualcross.geometry import quaternion_yaw
 
-DETECTION_CLASSES = ("car", "truck", "bus", "trailer", "construction_vehicle", "pedestrian", "motorcycle",
-                     "bicycle", "traffic_cone", "barrier")
+from dualcross.detection.classes import DETECTION_CLASSES  # noqa: F401  (re-exported)
 # Lyft category -> nuScenes detection class (None: not a detection class).
 LYFT_TO_DETECTION = {"car": "car", "truck": "truck", "bus": "bus", "motorcycle": "motorcycle",
                      "bicycle": "bicycle", "pedestrian": "pedestrian", "other_vehicle": None,

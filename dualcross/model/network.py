@@ -37,6 +37,8 @@ class NetOutput:
     depth_logits:  (B, N, M*D, fH, fW) or None when the depth comes from LiDAR
     image_feature: (B*N, M*neck, fH, fW) stride-8 neck feature, the image-side discriminator (D2) input
     members:       M; a per_class network concatenates its members' outputs along the channel axis
+    det:           the detection head's {"heatmap", "box"} maps when the network has one
+                   (dualcross.detection.model.DetectionNet), else None
     """
 
     logits: torch.Tensor
@@ -44,6 +46,7 @@ class NetOutput:
     depth_logits: torch.Tensor | None
     image_feature: torch.Tensor
     members: int = 1
+    det: dict[str, torch.Tensor] | None = None
 
     def member_depth_logits(self) -> list[torch.Tensor]:
         """Each member's depth logits (B, N, D, fH, fW), for a per-member depth loss."""

@@ -350,4 +350,28 @@ def pick_pictures(context: dict, pictures: Path | None, out: Path | None = None)
                 entries.append(Shown("picture", shift, shown_path, f"{method_label(method)}, seed {seed}, {name}: "
                                      f"target-val sample `{f.stem}` (`{run}/pictures/{f.name}`)."))
         shown[shift] = entries
+    shown.update(pick_detection_pictures(context, pictures, out, seed))
+    return shown
+
+
+def pick_detection_pictures(context: dict, pictures: Path | None, out: Path | None, seed: int) -> dict[str, list[Shown]]:
+    """Per chosen detection table ("det:<table>"): the first BEV box picture of each of its rows
+    that ran (seed ``seed``), from ``<pictures>/det/<key>/pictures`` (stage evaluate_det)."""
+    from dualcross.tables import DETECTION_TABLES, det_key
+    shown: dict[str, list[Shown]] = {}
+    for table in context.get("det_tables", ()):
+        spec = DETECTION_TABLES[table]
+        entries = []
+        for row in spec.rows.values():
+            key = det_key(spec.shift, row, seed)
+            folder = None if pictures is None else Path(pictures) / "det" / key / "pictures"
+            files = sorted(folder.glob("*.png")) if folder is not None and folder.is_dir() else []
+            if not files:
+                entries.append(Shown("picture", table, None, f"`{key}`: no pictures yet, `dvc repro "
+                                     f"evaluate_det@{key}` makes them."))
+                continue
+            shown_path = files[0] if out is None else jpeg_copy(files[0], Path(out) / f"picture-det-{key}-0.jpg")
+            entries.append(Shown("picture", table, shown_path, f"`{key}`: ground-truth (green) and predicted (red) "
+                                 f"boxes of sample `{files[0].stem}` (`det/{key}/pictures/{files[0].name}`)."))
+        shown[f"det:{table}"] = entries
     return shown

@@ -214,6 +214,10 @@ def render_page(doc: Document, claims: list[dict], context: dict, figures: dict[
     body = [render_header(context), "<main>", render_tables(doc), render_claims_html(claims, context)]
     for shift in context.get("shifts", []):
         body.append(render_shift(shift, figures.get(shift, []), pictures.get(shift, [])))
+    for table in context.get("det_tables", ()):
+        body.append(f'<section id="det-{esc(table)}"><h2>3D detection, {esc(table)}: box pictures</h2>\n'
+                    + "\n".join(render_figure(p, f"{table}: detection picture") for p in pictures.get(f"det:{table}", []))
+                    + "\n</section>")
     if figures.get("lidar_density"):
         body.append('<section id="lidar-density"><h2>LiDAR density</h2>\n'
                     + render_figure(figures["lidar_density"][0], "target-val IoU against aggregated LiDAR sweeps")

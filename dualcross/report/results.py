@@ -156,6 +156,41 @@ def records_from_metrics(metrics: dict) -> list[dict]:
     return out
 
 
+DET_METRICS = ("mAP", "NDS")
+DET_ERRORS = ("mATE", "mASE", "mAOE", "mAVE", "mAAE")
+
+
+def det_method(method: str, encoder: str, profile_encoder: bool) -> str:
+    """The record name of a detection run: ``det:<method>`` or ``det:<method>@<encoder>`` when the
+    row replaced model.encoder (dualcross.tables.det_key)."""
+    return f"det:{method}" if profile_encoder else f"det:{method}@{encoder}"
+
+
+def records_from_det_metrics(metrics: dict, record_method: str) -> list[dict]:
+    """Flat records of one detection evaluation (stage evaluate_det): mAP and NDS in %, the TP
+    errors as the devkit gives them (m, 1 - IoU, rad, m/s, 1 - accuracy), class ``all``."""
+    out = []
+    base = {"table": metrics["shift"], "shift": metrics["shift"], "method": record_method, "class": "all",
+            "split": metrics["split"], "seed": metrics.get("seed"), "profile": metrics.get("profile"),
+            "dataset": metrics.get("dataset")}
+    for name in DET_METRICS:
+        out.append({**base, "metric": name, "value": round(100.0 * metrics[name], 2)})
+    for name in DET_ERRORS:
+        value = metrics["tp_errors"].get(name)
+        if value is not None and math.isfinite(value):
+            out.append({**base, "metric": name, "value": round(value, 4)})
+    return [{f: r[f] for f in RECORD_FIELDS} for r in out]
+
+
+def collect_detection(det_files: dict[Path, str]) -> list[dict]:
+    """Records of the detection metrics files that exist ({file: record method name})."""
+    records = []
+    for f, name in det_files.items():
+        if Path(f).is_file():
+            records += records_from_det_metrics(json.loads(Path(f).read_text()), name)
+    return records
+
+
 def collect(metric_files: list[Path], aliases: dict[str, str] | None = None) -> list[dict]:
     """Records of the metrics files; ``aliases`` {file stem: method name} renames the method of a
     run that is a variant of another (the density runs: ``dualcross@sweeps1``)."""
@@ -217,6 +252,7 @@ class Lookup:
         self.per_seed: dict[tuple, dict[int, float]] = defaultdict(dict)
         self.agg: dict[tuple, dict] = {}
         self.ran: dict[tuple, set[int]] = defaultdict(set)
+        self.profiles: dict[tuple, tuple[str, str]] = {}
         for r in records:
             key = (r["shift"], r["method"], r["class"], r["split"], r["metric"])
             if r.get("seed") is None:
@@ -224,6 +260,7 @@ class Lookup:
             else:
                 self.per_seed[key][r["seed"]] = r["value"]
                 self.ran[(r["shift"], r["method"])].add(r["seed"])
+                self.profiles[(r["shift"], r["method"])] = (r.get("profile"), r.get("dataset"))
 
     def seeds(self, shift, method, cls, split="target_val", metric="iou") -> dict[int, float]:
         return self.per_seed.get((shift, method, cls, split, metric), {})
@@ -515,6 +552,83 @@ def density_section(lookup: "Lookup", context: dict) -> Section:
     return Section("table-lidar_density", title, (intro, Table(header, tuple(rows))))
 
 
+DET_TITLES = {"detection_msds": "3D detection under modality + domain shift, Singapore → Boston — paper: appendix",
+              "detection_ms": "3D detection under modality shift only, nuScenes train → val — paper: appendix"}
+DET_SPEED_NOTE = ("ms per frame is a timing, never a pipeline output: `python -m benchmarks.complexity --detection` "
+                  "measures every detector side by side on this machine (the paper: DualCross 42 ms, MonoDistill "
+                  "80 ms per frame, on its GPU)")
+
+
+def detection_section(table: PaperTable, lookup: "Lookup", context: dict) -> Section:
+    """A detection table: mAP and NDS (%) of the camera detectors scored by the devkit's
+    DetectionEval, mean ± ci95 over the seeds, beside the paper's."""
+    from dualcross.tables import DETECTION_TABLES, PROFILE_ENCODER, det_key
+    spec = DETECTION_TABLES[table.id]
+    chosen = table.id in context.get("det_tables", ())
+    seeds = context["seeds"]
+    split = "source_val" if spec.shift == "nuscenes_trainval" else "target_val"
+    header = ("method", "run: this pipeline") + tuple(h for m in DET_METRICS for h in (f"{m}: this pipeline",
+                                                                                      f"{m}: paper"))
+    rows = []
+    for row in table.rows:
+        paper = [paper_cell(row.value(m)) for m in DET_METRICS]
+        if row.method in (spec.not_run or {}):
+            cell = Cell(f"not run: {spec.not_run[row.method]}", "not_implemented")
+            rows.append((Cell(_row_label(row.label)), Cell("—", "blank"), cell, paper[0], cell, paper[1]))
+            continue
+        r = spec.rows[row.method]
+        name = det_method(r.method, r.encoder, r.encoder == PROFILE_ENCODER)
+        run = f"`{r.method}`" + ("" if r.encoder == PROFILE_ENCODER else f", {r.encoder} trunk")
+        cells = [Cell(_row_label(row.label)), Cell(run)]
+        for m, p in zip(DET_METRICS, paper):
+            agg = lookup.aggregate(spec.shift, name, "all", split, m)
+            ran = {s for s in seeds if s in lookup.seeds(spec.shift, name, "all", split, m)}
+            if agg is not None:
+                text = format_mean(agg)
+                missing = [s for s in seeds if s not in ran]
+                if missing:
+                    text += (f"; n = {len(ran)} of {len(seeds)}, not run yet: `dvc repro "
+                             + " ".join(f"evaluate_det@{det_key(spec.shift, r, s)}" for s in missing) + "`")
+                cells.append(Cell(text, "ours"))
+            elif not chosen:
+                cells.append(Cell(f"not chosen: `python -m dualcross.tables exp-run -S "
+                                  f"'tables=[{','.join(list(context.get('tables', ['main'])) + [table.id])}]'`",
+                                  "not_configured"))
+            else:
+                cells.append(Cell("not run yet: `dvc repro " + " ".join(f"evaluate_det@{det_key(spec.shift, r, s)}"
+                                                                      for s in seeds) + "`", "not_run"))
+            cells.append(p)
+        rows.append(tuple(cells))
+    errors = []
+    for row in table.rows:
+        if row.method in (spec.not_run or {}):
+            continue
+        r = spec.rows[row.method]
+        name = det_method(r.method, r.encoder, r.encoder == PROFILE_ENCODER)
+        values = [format_mean(lookup.aggregate(spec.shift, name, "all", split, e)) for e in DET_ERRORS]
+        if any(values):
+            errors.append((Cell(_row_label(row.label)),) + tuple(Cell(v or "—", "ours" if v else "blank") for v in values))
+    where = "target val (Boston)" if split == "target_val" else "nuScenes val (no domain shift)"
+    intro = (f"mAP and NDS % of the nuScenes devkit's `DetectionEval` (detection_cvpr_2019) on {where}, "
+             f"mean ± half-width of the 95 % interval over the seeds (Student t); "
+             f"{_provenance([r for r in lookup_records(lookup) if r['method'].startswith('det:')], spec.shift)}. "
+             "mAP and NDS average over all ten nuScenes classes, as the devkit defines them; the synthetic world "
+             "has no traffic cones or barriers, so its mAP is at most 80. " + DET_SPEED_NOTE + ".")
+    blocks: tuple = (intro, Table(header, tuple(rows)))
+    if errors:
+        blocks += ("True-positive errors (the devkit's mATE m, mASE 1 - IoU, mAOE rad, mAVE m/s, mAAE 1 - accuracy; "
+                   "lower is better):", Table(("method",) + tuple(f"{e}: this pipeline" for e in DET_ERRORS),
+                                              tuple(errors)))
+    return Section(f"table-{table.id}", DET_TITLES[table.id], blocks)
+
+
+def lookup_records(lookup: "Lookup") -> list[dict]:
+    """The per-seed records a Lookup holds (for the provenance line)."""
+    return [{"shift": k[0], "method": k[1], "seed": seed, "profile": lookup.profiles.get(k[:2], ("?", "?"))[0],
+             "dataset": lookup.profiles.get(k[:2], ("?", "?"))[1]}
+            for k, by_seed in lookup.per_seed.items() for seed in by_seed]
+
+
 def gap_blocks(lookup: "Lookup", shift: str, classes: list[str], context: dict) -> tuple[str | Table, ...]:
     """Source val beside target val (the domain gap) of every configured method on a shift."""
     methods = list(context["methods"])
@@ -567,6 +681,8 @@ def build_tables(records: list[dict], context: dict) -> Document:
     sections.append(separate_tasks_section(tables["separate_tasks"], lookup, context))
     sections.append(complexity_section(tables["complexity"], lookup, context))
     sections.append(density_section(lookup, context))
+    for tid in DET_TITLES:
+        sections.append(detection_section(tables[tid], lookup, context))
     return Document("DualCross: this pipeline's numbers beside the paper's", INTRO, tuple(sections))
 
 
@@ -664,7 +780,7 @@ def _write_json(path: Path, value) -> None:
 
 def write_report(metric_files: list[Path], out_dir: Path, context: dict, *, headline_path: Path | None = None,
                  curves: Path | None = None, pictures: Path | None = None,
-                 aliases: dict[str, str] | None = None) -> Report:
+                 aliases: dict[str, str] | None = None, det_files: dict[Path, str] | None = None) -> Report:
     """Write results.json, tables.md, the claims (dualcross.report.claims), the figures
     (dualcross.report.figures) and index.html (dualcross.report.page) under ``out_dir``, and the
     headline metrics to ``headline_path`` when given.
@@ -673,14 +789,17 @@ def write_report(metric_files: list[Path], out_dir: Path, context: dict, *, head
     "profile", "dataset" and "params_digest". An evaluation file that does not exist yet is left
     out (its cells say "not run yet"); ``curves`` is the folder of the students' loss CSVs and
     ``pictures`` the folder of the evaluation folders (None: those parts of the page say so).
+    ``det_files``: the detection evaluations' metrics files and their record names
+    (records_from_det_metrics); a missing one is left out as well.
     """
     from dualcross.report import figures as figs
     from dualcross.report.claims import evaluate_claims, render_claims
     from dualcross.report.page import render_page
 
     out_dir = Path(out_dir)
-    missing = [Path(f) for f in metric_files if not Path(f).is_file()]
-    per_seed = collect([f for f in metric_files if Path(f).is_file()], aliases)
+    det_files = dict(det_files or {})
+    missing = [Path(f) for f in [*metric_files, *det_files] if not Path(f).is_file()]
+    per_seed = collect([f for f in metric_files if Path(f).is_file()], aliases) + collect_detection(det_files)
     records = per_seed + aggregate(per_seed)
     out_dir.mkdir(parents=True, exist_ok=True)
     outputs = {"results": out_dir / "results.json", "tables": out_dir / "tables.md",
@@ -698,8 +817,9 @@ def write_report(metric_files: list[Path], out_dir: Path, context: dict, *, head
 
     shown = figs.write_figures(records, context, out_dir / "figures", curves)
     shown_pictures = figs.pick_pictures(context, pictures, out_dir / "figures")
-    ctx = {**context, "metrics_digest": metrics_digest(list(metric_files)),
-           "evaluations": len(metric_files) - len(missing), "evaluations_configured": len(metric_files)}
+    all_files = [*metric_files, *det_files]
+    ctx = {**context, "metrics_digest": metrics_digest(all_files),
+           "evaluations": len(all_files) - len(missing), "evaluations_configured": len(all_files)}
     (out_dir / "index.html").write_text(render_page(doc, claims, ctx, shown, shown_pictures))
     written = [s.path for entries in shown.values() for s in entries if s.path is not None]
     notes = [s.caption for entries in shown.values() for s in entries if s.path is None]

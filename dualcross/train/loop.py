@@ -92,6 +92,7 @@ class RunSetup:
     dist: distributed.Dist = distributed.SINGLE
     batch_key: str = "train.student_batch_size"     # the param batch_size comes from (errors name it)
     distill: str = "feature"        # L_T on the BEV feature (feature) or the BEV logits (logits)
+    boxes: object | None = None     # a detection run's BoxTable: the source batches' box targets
 
 
 @dataclass
@@ -186,7 +187,8 @@ class DivergenceError(FloatingPointError):
 def step_module(setup: RunSetup) -> nn.Module:
     """The module a step calls: StepModule, in DDP on several processes."""
     module = StepModule(setup.model, setup.teacher, setup.weights, setup.train.pos_weight, setup.distill)
-    return distributed.wrap(module, setup.dist, find_unused=setup.train.alternate)
+    # a detection run computes the segmentation logits that no loss reads
+    return distributed.wrap(module, setup.dist, find_unused=setup.train.alternate or setup.boxes is not None)
 
 
 def train_step(setup: RunSetup, optimizer: torch.optim.Optimizer, source: Batch,
@@ -296,6 +298,9 @@ def train(setup: RunSetup, logger: StepLogger, stop_after: int | None = None,
     if setup.teacher is not None:
         freeze_teacher(setup.teacher).to(setup.device, memory_format=torch.channels_last)
     source_iter = _stream(setup, setup.source, start)
+    if setup.boxes is not None:                 # detection: the box targets of each source batch
+        from dualcross.detection.model import attach_targets
+        source_iter = attach_targets(source_iter, setup.boxes)
     module = step_module(setup)
     phase_index, phase_start = phase_at(setup.phases, start)
     target_iter = _target_stream(setup, setup.phases[phase_index], start - phase_start)

@@ -19,8 +19,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-TERMS = ("T", "dp", "D1", "D2", "adv")
-"""Loss terms beyond L_GT; the weight of term X is the top-level param ``lambda_X``."""
+TERMS = ("T", "dp", "D1", "D2", "adv", "sf", "of", "or")
+"""Loss terms beyond L_GT; the weight of term X is the top-level param ``lambda_X``. ``sf``, ``of``
+and ``or`` are MonoDistill's three distillation terms (detection only, dualcross.detection.distill)."""
+DETECTION_TERMS = frozenset({"sf", "of", "or"})
 
 
 @dataclass(frozen=True)
@@ -41,6 +43,7 @@ class Method:
     distill: Literal["feature", "logits"] = "feature"   # L_T on the BEV feature or on the BEV logits
     fov_match: bool | None = None            # False: no FoV matching on cross-dataset shifts for this
                                              # method (training and evaluation); None: data.fov_match
+    detection_only: bool = False             # a detection baseline (stages train_det / evaluate_det only)
     description: str = ""
 
     @property
@@ -133,6 +136,13 @@ METHODS: dict[str, Method] = {m.name: m for m in (
            description="DualCross without scaling augmentation (data.augment's scales) and without FoV matching"),
     Method("dualcross_no_fov", "student", "student", _DA | {"dp", "T"}, teacher="lidar_teacher", wide_aug=True,
            progressive=True, fov_match=False, description="DualCross with scaling augmentation, without FoV matching"),
+    # The detection tables' MonoDistill (Chong et al. 2022), extended to six cameras as the DualCross
+    # paper did: the camera detector distils the LiDAR teacher detector's BEV feature and responses.
+    Method("monodistill", "student", "student", frozenset({"sf", "of", "or"}), teacher="lidar_teacher",
+           detection_only=True,
+           description="MonoDistill: the camera detector distils the LiDAR-input detector (the LiDAR teacher "
+                       "with the detection head) by scene-level affinity (L_sf), object-level feature (L_of) "
+                       "and object-level response (L_or) distillation on the BEV feature; source only"),
     Method("bn_adapt", "student", "student", wide_aug=True, target_forward=True,
            description="Control: Wide-range Aug. + target batches through the network in train mode "
                        "(BatchNorm statistics adapt), no domain loss."),

@@ -34,6 +34,10 @@ from dualcross.model.spec import ModelConfig
 SOURCE, TARGET = 0, 1
 
 
+def _field(term: str) -> str:
+    return "or_" if term == "or" else term
+
+
 @dataclass(frozen=True)
 class LossWeights:
     """Weights of the terms; GT is 1 in every method (a field only so tests can isolate a term)."""
@@ -44,10 +48,19 @@ class LossWeights:
     D2: float
     GT: float = 1.0
     adv: float = 0.0                # MonoLayout's adversarial layout prior (layout_term)
+    sf: float = 0.0                 # MonoDistill's scene-level affinity distillation (detection)
+    of: float = 0.0                 # MonoDistill's object-level feature distillation (detection)
+    # MonoDistill's object-level response distillation (detection); ``or`` is a Python keyword,
+    # so the field is or_ and from_dict / weighted_sum map the term name to it
+    or_: float = 0.0
 
     @classmethod
     def from_dict(cls, weights: dict[str, float]) -> "LossWeights":
-        return cls(**weights)
+        return cls(**{_field(k): v for k, v in weights.items()})
+
+    def of_term(self, term: str) -> float:
+        """The weight of a term by its name ("GT", "T", ..., "or")."""
+        return getattr(self, _field(term))
 
     @property
     def uses_target(self) -> bool:
@@ -106,6 +119,35 @@ def gt_term(output: NetOutput, batch: Batch, pos_weight: Sequence[float]) -> tor
     return bev_bce(output.logits.float(), batch.bev, batch.bev_valid, pos_weight)
 
 
+def detection_gt_term(output: NetOutput, batch: Batch, box_weight: float) -> torch.Tensor:
+    """L_GT of a detection run: the centre head's focal loss plus ``box_weight`` x its box L1
+    (dualcross.detection.centerhead.loss) against the batch's box targets."""
+    from dualcross.detection.centerhead import loss
+    assert batch.boxes is not None, "a detection run's source batches carry their box targets (Batch.boxes)"
+    return loss(output.det, batch.boxes, box_weight)["loss"]
+
+
+def distill_terms(output: NetOutput, teacher: nn.Module, batch: Batch, weights: "LossWeights") -> dict[str, torch.Tensor]:
+    """MonoDistill's L_sf, L_of, L_or (those with a weight > 0) against the frozen teacher detector
+    on the same source batch (dualcross.detection.distill)."""
+    from dualcross.detection import distill
+    assert not teacher.training and not any(p.requires_grad for p in teacher.parameters()), \
+        "the teacher must be frozen (freeze_teacher) before distilling"
+    assert output.det is not None, "MonoDistill's terms need a detection network"
+    with torch.no_grad():
+        out = teacher(batch)
+    parts = {}
+    if weights.sf > 0:
+        parts["L_sf"] = distill.scene_term(output.bev_feature, out.bev_feature)
+    if weights.of > 0 or weights.or_ > 0:
+        mask = distill.object_mask(batch.boxes.heatmap.to(output.bev_feature.device))
+        if weights.of > 0:
+            parts["L_of"] = distill.object_feature_term(output.bev_feature, out.bev_feature, mask)
+        if weights.or_ > 0:
+            parts["L_or"] = distill.object_response_term(output.det, out.det, mask)
+    return parts
+
+
 def teacher_term(output: NetOutput, teacher: LiftSplatNet, batch: Batch, distill: str = "feature") -> torch.Tensor:
     """L_T against the frozen teacher run on the same (source) batch: the L2 distance of the BEV
     decoder features (``feature``, the paper's), or soft-label supervision (``logits``, the
@@ -161,7 +203,10 @@ def source_parts(model: TrainedModel, teacher: LiftSplatNet | None, batch: Batch
     """Unweighted terms on a source batch: L_GT, and L_T, L_dp, the source halves of L_D1/L_D2
     where their weight is > 0."""
     output = model.network(batch)
-    parts = {"L_GT": gt_term(output, batch, pos_weight)}
+    if output.det is not None:
+        parts = {"L_GT": detection_gt_term(output, batch, model.network.box_weight)}
+    else:
+        parts = {"L_GT": gt_term(output, batch, pos_weight)}
     if weights.T > 0:
         assert teacher is not None, "lambda_T > 0 needs a teacher"
         parts["L_T"] = teacher_term(output, teacher, batch, distill)
@@ -172,6 +217,9 @@ def source_parts(model: TrainedModel, teacher: LiftSplatNet | None, batch: Batch
             parts[f"L_{name}"] = domain_term(model.heads, name, output, SOURCE)
     if weights.adv > 0:
         parts["L_adv"] = layout_term(model.heads, output, batch)
+    if weights.sf > 0 or weights.of > 0 or weights.or_ > 0:
+        assert teacher is not None, "MonoDistill's terms need a teacher"
+        parts.update(distill_terms(output, teacher, batch, weights))
     return parts
 
 
@@ -184,7 +232,7 @@ def target_parts(model: TrainedModel, batch: Batch, weights: LossWeights) -> dic
 
 
 def weighted_sum(parts: dict[str, torch.Tensor], weights: LossWeights) -> torch.Tensor:
-    return sum(getattr(weights, key[2:]) * value for key, value in parts.items())
+    return sum(weights.of_term(key[2:]) * value for key, value in parts.items())
 
 
 def add_parts(*groups: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:

@@ -79,22 +79,51 @@ def stored_params(raw: dict, current: Params | None, source: str) -> Params:
     return from_dict(raw, source)
 
 
+def make_network(params: Params, role: str, task: str = "segmentation", cache_geometry: bool = False):
+    """The network a run trains: the role's BEV network, with the detection head on its BEV
+    feature for a detection run (dualcross.detection.model.DetectionNet)."""
+    network = build_network(params.model, params.grid, params.data.final_dim, len(params.labels.classes),
+                            role, cache_geometry=cache_geometry)
+    if task == "detection":
+        from dualcross.detection.model import DetectionNet
+        det = params.detection
+        return DetectionNet(network, len(det.classes), det.head_channels, det.box_weight)
+    if task != "segmentation":
+        raise ValueError(f"task must be 'segmentation' or 'detection', got {task!r}")
+    return network
+
+
+def with_encoder(params: Params, encoder: str | None) -> Params:
+    """``params`` with another camera trunk (a detection row's encoder, e.g. ResNet-50): stochastic
+    depth only on EfficientNet, and, when the profile names an ImageNet weights file, the file of
+    that trunk at the params stage's suggested place (weights/<encoder>.pth)."""
+    if encoder is None or encoder == params.model.encoder:
+        return params
+    from dualcross.paper_settings import RANDOM_INIT, WEIGHTS_SUGGESTION
+    weights = params.model.encoder_weights
+    if weights not in ("", RANDOM_INIT):
+        weights = WEIGHTS_SUGGESTION.format(encoder=encoder)
+    model = dataclasses.replace(params.model, encoder=encoder, encoder_weights=weights,
+                                stochastic_depth=params.model.stochastic_depth if encoder == "efficientnet_b0" else 0.0)
+    return dataclasses.replace(params, model=model)
+
+
 def load_network(run_dir: Path, cache_geometry: bool = False,
                  current: Params | None = None) -> tuple[LiftSplatNet, Params, dict]:
     """The trained network of a run folder, built with the params it was trained with
-    (``current`` fills keys the schema gained since, see stored_params)."""
+    (``current`` fills keys the schema gained since, see stored_params); a detection run's
+    network has its detection head."""
     info = read_run_info(run_dir)
     state = load_checkpoint(checkpoint_of(run_dir, info))
     params = stored_params(state["params"], current, f"{run_dir} checkpoint params")
-    network = build_network(params.model, params.grid, params.data.final_dim, len(params.labels.classes),
-                            info["network"], cache_geometry=cache_geometry)
+    network = make_network(params, info["network"], info.get("task", "segmentation"), cache_geometry)
     weights = {k[len("network."):]: v for k, v in state["model"].items() if k.startswith("network.")}
     network.load_state_dict(weights, strict=True)
     return network, params, info
 
 
 def _load_teacher(method: Method, teacher_dir: Path | None, params: Params,
-                  seed: int) -> tuple[LiftSplatNet | None, dict | None]:
+                  seed: int, task: str = "segmentation") -> tuple[LiftSplatNet | None, dict | None]:
     if method.teacher is None:
         return None, None
     if teacher_dir is None:
@@ -106,6 +135,9 @@ def _load_teacher(method: Method, teacher_dir: Path | None, params: Params,
     if info["seed"] != seed:
         raise ValueError(f"the teacher in {teacher_dir} was trained with seed {info['seed']}, this run has "
                          f"seed {seed}: each seed distils from its own teacher")
+    if info.get("task", "segmentation") != task:
+        raise ValueError(f"a {task} run distils from a {task} teacher; {teacher_dir} holds a "
+                         f"{info.get('task', 'segmentation')} run (stage {'train_det' if task == 'detection' else 'teacher'})")
     same = (teacher_params.model.bev_decoder, teacher_params.model.heads, teacher_params.grid,
             teacher_params.labels.classes) == (params.model.bev_decoder, params.model.heads, params.grid,
                                                params.labels.classes)
@@ -138,32 +170,42 @@ def _phases(method: Method, manifest: dict, params: Params, cache_root: Path, fo
 
 
 def run_fingerprint(trained: dict, method: Method, manifest: dict, cache_root: Path, seed: int,
-                    teacher_info: dict | None, weights: dict[str, float]) -> str:
+                    teacher_info: dict | None, weights: dict[str, float], boxes: Path | None = None) -> str:
     """What a run trains on: its stage's params (``trained``, dualcross.stage_params.trained_params),
-    seed, scenes, the cache's content digest and its teacher. A checkpoint resumes only under the
-    same fingerprint."""
+    seed, scenes, the cache's content digest, the detection labels (``boxes``, a detection run) and
+    its teacher. A checkpoint resumes only under the same fingerprint."""
     folders = {dataset_of(manifest["source"]), dataset_of(manifest["target"])}
     data = [cache_digest(Path(cache_root) / f) for f in sorted(folders)]
+    if boxes is not None:
+        data.append(hashlib.sha256(Path(boxes).read_bytes()).hexdigest())
     teacher = None if teacher_info is None else (teacher_info["fingerprint"], teacher_info["steps"])
     return fingerprint(method.name, seed, trained, manifest, data, teacher, weights)
 
 
 def prepare(params: Params, method_name: str, shift: str, splits_dir: Path, cache_root: Path,
             out_dir: Path, teacher_dir: Path | None = None, weights: dict[str, float] | None = None,
-            *, seed: int, dist: distributed.Dist = distributed.SINGLE) -> tuple[RunSetup, dict]:
+            *, seed: int, dist: distributed.Dist = distributed.SINGLE, task: str = "segmentation",
+            encoder: str | None = None, det_labels: Path | None = None) -> tuple[RunSetup, dict]:
     """The RunSetup of a method on a shift with a training seed, and the run info to write when
     it ends. ``weights`` (from an objective file) replace ``method.weights(params)``; they must
-    switch on the same terms. ``dist``: this process's place among several (dualcross.distributed)."""
+    switch on the same terms. ``dist``: this process's place among several (dualcross.distributed).
+    ``task`` "detection" trains the detection head on the BEV feature (L_GT from the boxes of the
+    det_labels folder ``det_labels``); ``encoder`` replaces model.encoder (with_encoder)."""
     method = get_method(method_name)
     if method.kind == "evaluate_only":
         raise ValueError(f"method {method.name!r} is not trained; see write_pointer_run")
+    if method.detection_only and task != "detection":
+        raise ValueError(f"method {method.name!r} is a detection baseline: it trains in stage train_det")
+    if task == "detection" and method.kind != "teacher" and method.trains_on == "target":
+        raise ValueError(f"method {method.name!r} trains on target labels; the detection stages train on source")
+    params = with_encoder(params, encoder)
     manifest = load_manifest(splits_dir, shift)
     expected = method.weights(params)
     if weights is not None and {k for k, v in weights.items() if v} != {k for k, v in expected.items() if v}:
         raise ValueError(f"objective weights {weights} do not switch on the terms of {method.name!r} ({expected})")
     weights = dict(weights if weights is not None else expected)
     loss_weights = LossWeights.from_dict(weights)
-    teacher, teacher_info = _load_teacher(method, teacher_dir, params, seed)
+    teacher, teacher_info = _load_teacher(method, teacher_dir, params, seed, task)
     runtime = configure(params.train.threads, params.train.precision, params.train.device,
                         dist.local_rank if dist.active else None)
     # Every random draw of training goes through torch's generator or the data's seeded ones;
@@ -172,9 +214,18 @@ def prepare(params: Params, method_name: str, shift: str, splits_dir: Path, cach
     torch.manual_seed(seed)
     np.random.seed(seed)
     random.seed(seed)
-    network = build_network(params.model, params.grid, params.data.final_dim, len(params.labels.classes),
-                            method.network)
+    network = make_network(params, method.network, task)
     model = TrainedModel(network, build_heads(network, params.model, loss_weights))
+    boxes, boxes_file = None, None
+    if task == "detection":
+        from dualcross.detection.model import LABELS_FILE, BoxTable, detection_grid
+        if det_labels is None:
+            raise ValueError("a detection run needs the det_labels folder (--det-labels)")
+        det = params.detection
+        dataset = dataset_of(manifest["source"])
+        boxes = BoxTable.load(Path(det_labels), dataset, list(det.classes), detection_grid(params.grid),
+                              det.min_radius, det.max_objects)
+        boxes_file = Path(det_labels) / LABELS_FILE.format(dataset=dataset)
     if dist.active and params.train.sync_batchnorm:
         distributed.convert_sync_batchnorm(model, runtime.device.type == "cuda")
     focal = source_focal(cache_root, manifest, params) if method.fov_match is not False else None
@@ -188,16 +239,18 @@ def prepare(params: Params, method_name: str, shift: str, splits_dir: Path, cach
     phases = _phases(method, manifest, params, cache_root, focal, seed)
     batch_size = params.train.teacher_batch_size if method.kind == "teacher" else params.train.student_batch_size
     out_dir = Path(out_dir)
-    trained = trained_params(params, "teacher" if method.kind == "teacher" else "student")
-    run_fp = run_fingerprint(trained, method, manifest, cache_root, seed, teacher_info, weights)
+    trained = trained_params(params, "train_det" if task == "detection"
+                             else "teacher" if method.kind == "teacher" else "student")
+    run_fp = run_fingerprint(trained, method, manifest, cache_root, seed, teacher_info, weights, boxes_file)
     setup = RunSetup(model=model, teacher=teacher, weights=loss_weights, source=source, phases=phases,
                      batch_size=batch_size, train=params.train, seed=seed,
                      checkpoint=out_dir / CHECKPOINT, params=trained,
                      fingerprint=run_fp, desc=f"{method.name} {shift} seed {seed}",
                      autocast=runtime.autocast, target_forward=method.uses_target, device=runtime.device,
                      dist=dist, batch_key="train.teacher_batch_size" if method.kind == "teacher"
-                     else "train.student_batch_size", distill=method.distill)
-    info = {"method": method.name, "kind": method.kind, "network": method.network, "shift": shift,
+                     else "train.student_batch_size", distill=method.distill, boxes=boxes)
+    info = {"method": method.name, "kind": method.kind, "network": method.network, "task": task,
+            "encoder": params.model.encoder, "shift": shift,
             "source": manifest["source"], "target": manifest["target"], "trains_on": method.trains_on,
             "phases": [{"name": p.name, "steps": p.steps} for p in phases],
             "steps": sum(p.steps for p in phases), "fingerprint": run_fp,
@@ -275,7 +328,8 @@ def _resumable_step(setup: RunSetup) -> int:
 def execute(params: Params, method_name: str, shift: str, splits_dir: Path, cache_root: Path, out_dir: Path,
             teacher_dir: Path | None, stage: str, *, seed: int, resume: bool = True,
             stop_after: int | None = None, weights: dict[str, float] | None = None,
-            losses: Path | None = None, train_metrics: Path | None = None) -> dict:
+            losses: Path | None = None, train_metrics: Path | None = None, task: str = "segmentation",
+            encoder: str | None = None, det_labels: Path | None = None) -> dict:
     """Train (or, for an evaluate-only method, point at) a method's run folder, tracked as one
     MLflow run; returns the run info. The tracking store is opened before training. ``losses``
     (a plot file) and ``train_metrics`` are copies of the run folder's curve and summary."""
@@ -291,7 +345,7 @@ def execute(params: Params, method_name: str, shift: str, splits_dir: Path, cach
     dist = distributed.setup(params.train.devices * params.train.nodes, params.train.device)
     try:
         setup, info = prepare(params, method.name, shift, splits_dir, cache_root, out_dir, teacher_dir, weights,
-                              seed=seed, dist=dist)
+                              seed=seed, dist=dist, task=task, encoder=encoder, det_labels=det_labels)
         if not dist.is_main:                    # rank 0 writes every file and the MLflow run
             train(setup, _NoLog(), stop_after=stop_after, resume=resume)
             distributed.barrier(dist)
