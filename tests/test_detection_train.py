@@ -238,4 +238,6 @@ def test_report_renders_the_detection_tables():
     assert ms_rows["Set2Set"][2].text.startswith("not run: Set2Set")
     assert ms_rows["DualCross-ResNet50"][1].text == "`dualcross_no_da`, resnet50 trunk"
     assert "tables=[detection_msds,detection_ms]" in ms_rows["DualCross-ResNet50"][2].text
+    errors = {r[0].text: r for r in msds.blocks[3].rows}
+    assert errors["DualCross"][1].text == "0.50 ± 0.00" and errors["DualCross"][4].text == "—"   # mAVE: NaN
     assert "3D detection under modality + domain shift" in render_markdown(doc)

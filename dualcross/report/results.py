@@ -312,12 +312,12 @@ class Document:
     sections: tuple[Section, ...] = field(default_factory=tuple)
 
 
-def format_mean(agg: dict | None) -> str | None:
+def format_mean(agg: dict | None, digits: int = 1) -> str | None:
     if agg is None:
         return None
     if agg["ci95"] is None:
-        return f"{agg['value']:.1f}"
-    return f"{agg['value']:.1f} ± {agg['ci95']:.1f}"
+        return f"{agg['value']:.{digits}f}"
+    return f"{agg['value']:.{digits}f} ± {agg['ci95']:.{digits}f}"
 
 
 def not_run_command(shift: str, method: str, seeds) -> str:
@@ -605,7 +605,7 @@ def detection_section(table: PaperTable, lookup: "Lookup", context: dict) -> Sec
             continue
         r = spec.rows[row.method]
         name = det_method(r.method, r.encoder, r.encoder == PROFILE_ENCODER)
-        values = [format_mean(lookup.aggregate(spec.shift, name, "all", split, e)) for e in DET_ERRORS]
+        values = [format_mean(lookup.aggregate(spec.shift, name, "all", split, e), 2) for e in DET_ERRORS]
         if any(values):
             errors.append((Cell(_row_label(row.label)),) + tuple(Cell(v or "—", "ours" if v else "blank") for v in values))
     where = "target val (Boston)" if split == "target_val" else "nuScenes val (no domain shift)"
