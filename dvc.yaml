@@ -109,6 +109,42 @@ stages:
       outs:
         - ${item.out}
 
+  # the severity dial (table severity_dial): the target domain's scenes rendered at another severity
+  world_severity:
+    foreach: ${runs.world_severity}  # night0.25: the night scenes at world.illumination.severity 0.25
+    do:
+      cmd: python -m stages.world --params params.yaml --only ${item.only} --severity ${item.severity} --out ${item.out}
+      deps:
+        - data/params/world.json
+        - stages/world.py
+        - dualcross/config.py
+        - dualcross/world
+        - dualcross/geometry.py
+        - dualcross/data/sources.py
+      outs:
+        - ${item.out}
+
+  depth_gt_severity:
+    foreach: ${runs.cache_severity}
+    do:
+      cmd: >-
+        python -m stages.depth_gt --params params.yaml --world ${item.world} --splits data/splits
+        --datasets nuscenes --out ${item.out}
+      deps:
+        - data/params/depth_gt.json
+        - stages/depth_gt.py
+        - dualcross/config.py
+        - dualcross/data/cache.py
+        - dualcross/data/images.py
+        - dualcross/data/labels.py
+        - dualcross/data/devkit.py
+        - dualcross/data/sources.py
+        - dualcross/geometry.py
+        - ${item.world}
+        - data/splits
+      outs:
+        - ${item.out}
+
   sheets:
     cmd: python -m stages.sheets --params params.yaml --world data/world --cache data/cache --out reports/world
     deps:
@@ -163,6 +199,7 @@ stages:
         python -m stages.launch --params params.yaml --section train -- stages.student --params params.yaml --splits data/splits --cache ${item.cache}
         --shift ${item.shift} --method ${item.method} --seed ${item.seed}
         --objective data/params/objective/${item.method}.json --teacher ${item.teacher}
+        --target-cache ${item.target_cache}
         --out data/student/${key}
         --losses plots/student/${key}.csv
       deps:
@@ -184,6 +221,7 @@ stages:
         - data/splits/${item.shift}.json
         - ${item.cache}
         - ${item.teacher}             # the teacher run it reads (or its split file again)
+        - ${item.target_dep}          # the severity dial's target cache (or its split file again)
       outs:
         - data/student/${key}:
             persist: true
@@ -195,7 +233,7 @@ stages:
     do:
       cmd: >-
         python -m stages.launch --params params.yaml --section eval -- stages.evaluate --params params.yaml --splits data/splits --cache ${item.cache}
-        --model data/student/${key}
+        --model ${item.model} --target-cache ${item.target_cache}
         --out data/eval/${key}
         --metrics metrics/eval/${key}.json
       deps:
@@ -215,7 +253,8 @@ stages:
         - dualcross/viz.py
         - data/splits/${item.shift}.json
         - ${item.cache}
-        - data/student/${key}
+        - ${item.model}               # the run it evaluates (the dial: a shared main run, or its own)
+        - ${item.target_dep}          # the severity dial's target cache (or its split file again)
         - dualcross/serving.py
       outs:
         - data/eval/${key}/pictures

@@ -131,648 +131,864 @@ runs:
       seed: 0
       teacher: data/splits/day2night.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-lss-1:
       shift: day2night
       method: lss
       seed: 1
       teacher: data/splits/day2night.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-lss-2:
       shift: day2night
       method: lss
       seed: 2
       teacher: data/splits/day2night.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-wide_aug-0:
       shift: day2night
       method: wide_aug
       seed: 0
       teacher: data/splits/day2night.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-wide_aug-1:
       shift: day2night
       method: wide_aug
       seed: 1
       teacher: data/splits/day2night.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-wide_aug-2:
       shift: day2night
       method: wide_aug
       seed: 2
       teacher: data/splits/day2night.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-vanilla_da-0:
       shift: day2night
       method: vanilla_da
       seed: 0
       teacher: data/splits/day2night.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-vanilla_da-1:
       shift: day2night
       method: vanilla_da
       seed: 1
       teacher: data/splits/day2night.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-vanilla_da-2:
       shift: day2night
       method: vanilla_da
       seed: 2
       teacher: data/splits/day2night.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-depth_supv_da-0:
       shift: day2night
       method: depth_supv_da
       seed: 0
       teacher: data/splits/day2night.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-depth_supv_da-1:
       shift: day2night
       method: depth_supv_da
       seed: 1
       teacher: data/splits/day2night.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-depth_supv_da-2:
       shift: day2night
       method: depth_supv_da
       seed: 2
       teacher: data/splits/day2night.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-input_fusion_teacher-0:
       shift: day2night
       method: input_fusion_teacher
       seed: 0
       teacher: data/teacher/day2night-input_fusion-0
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-input_fusion_teacher-1:
       shift: day2night
       method: input_fusion_teacher
       seed: 1
       teacher: data/teacher/day2night-input_fusion-1
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-input_fusion_teacher-2:
       shift: day2night
       method: input_fusion_teacher
       seed: 2
       teacher: data/teacher/day2night-input_fusion-2
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-dualcross-0:
       shift: day2night
       method: dualcross
       seed: 0
       teacher: data/teacher/day2night-lidar_teacher-0
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-dualcross-1:
       shift: day2night
       method: dualcross
       seed: 1
       teacher: data/teacher/day2night-lidar_teacher-1
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-dualcross-2:
       shift: day2night
       method: dualcross
       seed: 2
       teacher: data/teacher/day2night-lidar_teacher-2
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-bn_adapt-0:
       shift: day2night
       method: bn_adapt
       seed: 0
       teacher: data/splits/day2night.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-bn_adapt-1:
       shift: day2night
       method: bn_adapt
       seed: 1
       teacher: data/splits/day2night.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-bn_adapt-2:
       shift: day2night
       method: bn_adapt
       seed: 2
       teacher: data/splits/day2night.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-target_supervised-0:
       shift: day2night
       method: target_supervised
       seed: 0
       teacher: data/splits/day2night.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-target_supervised-1:
       shift: day2night
       method: target_supervised
       seed: 1
       teacher: data/splits/day2night.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-target_supervised-2:
       shift: day2night
       method: target_supervised
       seed: 2
       teacher: data/splits/day2night.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-lidar_teacher_on_target-0:
       shift: day2night
       method: lidar_teacher_on_target
       seed: 0
       teacher: data/teacher/day2night-lidar_teacher-0
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-lidar_teacher_on_target-1:
       shift: day2night
       method: lidar_teacher_on_target
       seed: 1
       teacher: data/teacher/day2night-lidar_teacher-1
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-lidar_teacher_on_target-2:
       shift: day2night
       method: lidar_teacher_on_target
       seed: 2
       teacher: data/teacher/day2night-lidar_teacher-2
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     dry2rain-lss-0:
       shift: dry2rain
       method: lss
       seed: 0
       teacher: data/splits/dry2rain.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-lss-1:
       shift: dry2rain
       method: lss
       seed: 1
       teacher: data/splits/dry2rain.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-lss-2:
       shift: dry2rain
       method: lss
       seed: 2
       teacher: data/splits/dry2rain.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-wide_aug-0:
       shift: dry2rain
       method: wide_aug
       seed: 0
       teacher: data/splits/dry2rain.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-wide_aug-1:
       shift: dry2rain
       method: wide_aug
       seed: 1
       teacher: data/splits/dry2rain.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-wide_aug-2:
       shift: dry2rain
       method: wide_aug
       seed: 2
       teacher: data/splits/dry2rain.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-vanilla_da-0:
       shift: dry2rain
       method: vanilla_da
       seed: 0
       teacher: data/splits/dry2rain.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-vanilla_da-1:
       shift: dry2rain
       method: vanilla_da
       seed: 1
       teacher: data/splits/dry2rain.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-vanilla_da-2:
       shift: dry2rain
       method: vanilla_da
       seed: 2
       teacher: data/splits/dry2rain.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-depth_supv_da-0:
       shift: dry2rain
       method: depth_supv_da
       seed: 0
       teacher: data/splits/dry2rain.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-depth_supv_da-1:
       shift: dry2rain
       method: depth_supv_da
       seed: 1
       teacher: data/splits/dry2rain.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-depth_supv_da-2:
       shift: dry2rain
       method: depth_supv_da
       seed: 2
       teacher: data/splits/dry2rain.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-input_fusion_teacher-0:
       shift: dry2rain
       method: input_fusion_teacher
       seed: 0
       teacher: data/teacher/dry2rain-input_fusion-0
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-input_fusion_teacher-1:
       shift: dry2rain
       method: input_fusion_teacher
       seed: 1
       teacher: data/teacher/dry2rain-input_fusion-1
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-input_fusion_teacher-2:
       shift: dry2rain
       method: input_fusion_teacher
       seed: 2
       teacher: data/teacher/dry2rain-input_fusion-2
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-dualcross-0:
       shift: dry2rain
       method: dualcross
       seed: 0
       teacher: data/teacher/dry2rain-lidar_teacher-0
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-dualcross-1:
       shift: dry2rain
       method: dualcross
       seed: 1
       teacher: data/teacher/dry2rain-lidar_teacher-1
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-dualcross-2:
       shift: dry2rain
       method: dualcross
       seed: 2
       teacher: data/teacher/dry2rain-lidar_teacher-2
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-bn_adapt-0:
       shift: dry2rain
       method: bn_adapt
       seed: 0
       teacher: data/splits/dry2rain.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-bn_adapt-1:
       shift: dry2rain
       method: bn_adapt
       seed: 1
       teacher: data/splits/dry2rain.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-bn_adapt-2:
       shift: dry2rain
       method: bn_adapt
       seed: 2
       teacher: data/splits/dry2rain.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-target_supervised-0:
       shift: dry2rain
       method: target_supervised
       seed: 0
       teacher: data/splits/dry2rain.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-target_supervised-1:
       shift: dry2rain
       method: target_supervised
       seed: 1
       teacher: data/splits/dry2rain.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-target_supervised-2:
       shift: dry2rain
       method: target_supervised
       seed: 2
       teacher: data/splits/dry2rain.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-lidar_teacher_on_target-0:
       shift: dry2rain
       method: lidar_teacher_on_target
       seed: 0
       teacher: data/teacher/dry2rain-lidar_teacher-0
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-lidar_teacher_on_target-1:
       shift: dry2rain
       method: lidar_teacher_on_target
       seed: 1
       teacher: data/teacher/dry2rain-lidar_teacher-1
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-lidar_teacher_on_target-2:
       shift: dry2rain
       method: lidar_teacher_on_target
       seed: 2
       teacher: data/teacher/dry2rain-lidar_teacher-2
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     boston2singapore-lss-0:
       shift: boston2singapore
       method: lss
       seed: 0
       teacher: data/splits/boston2singapore.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-lss-1:
       shift: boston2singapore
       method: lss
       seed: 1
       teacher: data/splits/boston2singapore.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-lss-2:
       shift: boston2singapore
       method: lss
       seed: 2
       teacher: data/splits/boston2singapore.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-wide_aug-0:
       shift: boston2singapore
       method: wide_aug
       seed: 0
       teacher: data/splits/boston2singapore.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-wide_aug-1:
       shift: boston2singapore
       method: wide_aug
       seed: 1
       teacher: data/splits/boston2singapore.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-wide_aug-2:
       shift: boston2singapore
       method: wide_aug
       seed: 2
       teacher: data/splits/boston2singapore.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-vanilla_da-0:
       shift: boston2singapore
       method: vanilla_da
       seed: 0
       teacher: data/splits/boston2singapore.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-vanilla_da-1:
       shift: boston2singapore
       method: vanilla_da
       seed: 1
       teacher: data/splits/boston2singapore.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-vanilla_da-2:
       shift: boston2singapore
       method: vanilla_da
       seed: 2
       teacher: data/splits/boston2singapore.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-depth_supv_da-0:
       shift: boston2singapore
       method: depth_supv_da
       seed: 0
       teacher: data/splits/boston2singapore.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-depth_supv_da-1:
       shift: boston2singapore
       method: depth_supv_da
       seed: 1
       teacher: data/splits/boston2singapore.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-depth_supv_da-2:
       shift: boston2singapore
       method: depth_supv_da
       seed: 2
       teacher: data/splits/boston2singapore.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-input_fusion_teacher-0:
       shift: boston2singapore
       method: input_fusion_teacher
       seed: 0
       teacher: data/teacher/boston2singapore-input_fusion-0
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-input_fusion_teacher-1:
       shift: boston2singapore
       method: input_fusion_teacher
       seed: 1
       teacher: data/teacher/boston2singapore-input_fusion-1
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-input_fusion_teacher-2:
       shift: boston2singapore
       method: input_fusion_teacher
       seed: 2
       teacher: data/teacher/boston2singapore-input_fusion-2
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-dualcross-0:
       shift: boston2singapore
       method: dualcross
       seed: 0
       teacher: data/teacher/boston2singapore-lidar_teacher-0
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-dualcross-1:
       shift: boston2singapore
       method: dualcross
       seed: 1
       teacher: data/teacher/boston2singapore-lidar_teacher-1
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-dualcross-2:
       shift: boston2singapore
       method: dualcross
       seed: 2
       teacher: data/teacher/boston2singapore-lidar_teacher-2
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-bn_adapt-0:
       shift: boston2singapore
       method: bn_adapt
       seed: 0
       teacher: data/splits/boston2singapore.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-bn_adapt-1:
       shift: boston2singapore
       method: bn_adapt
       seed: 1
       teacher: data/splits/boston2singapore.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-bn_adapt-2:
       shift: boston2singapore
       method: bn_adapt
       seed: 2
       teacher: data/splits/boston2singapore.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-target_supervised-0:
       shift: boston2singapore
       method: target_supervised
       seed: 0
       teacher: data/splits/boston2singapore.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-target_supervised-1:
       shift: boston2singapore
       method: target_supervised
       seed: 1
       teacher: data/splits/boston2singapore.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-target_supervised-2:
       shift: boston2singapore
       method: target_supervised
       seed: 2
       teacher: data/splits/boston2singapore.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-lidar_teacher_on_target-0:
       shift: boston2singapore
       method: lidar_teacher_on_target
       seed: 0
       teacher: data/teacher/boston2singapore-lidar_teacher-0
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-lidar_teacher_on_target-1:
       shift: boston2singapore
       method: lidar_teacher_on_target
       seed: 1
       teacher: data/teacher/boston2singapore-lidar_teacher-1
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-lidar_teacher_on_target-2:
       shift: boston2singapore
       method: lidar_teacher_on_target
       seed: 2
       teacher: data/teacher/boston2singapore-lidar_teacher-2
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     nuscenes2lyft-lss-0:
       shift: nuscenes2lyft
       method: lss
       seed: 0
       teacher: data/splits/nuscenes2lyft.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-lss-1:
       shift: nuscenes2lyft
       method: lss
       seed: 1
       teacher: data/splits/nuscenes2lyft.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-lss-2:
       shift: nuscenes2lyft
       method: lss
       seed: 2
       teacher: data/splits/nuscenes2lyft.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-wide_aug-0:
       shift: nuscenes2lyft
       method: wide_aug
       seed: 0
       teacher: data/splits/nuscenes2lyft.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-wide_aug-1:
       shift: nuscenes2lyft
       method: wide_aug
       seed: 1
       teacher: data/splits/nuscenes2lyft.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-wide_aug-2:
       shift: nuscenes2lyft
       method: wide_aug
       seed: 2
       teacher: data/splits/nuscenes2lyft.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-vanilla_da-0:
       shift: nuscenes2lyft
       method: vanilla_da
       seed: 0
       teacher: data/splits/nuscenes2lyft.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-vanilla_da-1:
       shift: nuscenes2lyft
       method: vanilla_da
       seed: 1
       teacher: data/splits/nuscenes2lyft.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-vanilla_da-2:
       shift: nuscenes2lyft
       method: vanilla_da
       seed: 2
       teacher: data/splits/nuscenes2lyft.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-depth_supv_da-0:
       shift: nuscenes2lyft
       method: depth_supv_da
       seed: 0
       teacher: data/splits/nuscenes2lyft.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-depth_supv_da-1:
       shift: nuscenes2lyft
       method: depth_supv_da
       seed: 1
       teacher: data/splits/nuscenes2lyft.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-depth_supv_da-2:
       shift: nuscenes2lyft
       method: depth_supv_da
       seed: 2
       teacher: data/splits/nuscenes2lyft.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-input_fusion_teacher-0:
       shift: nuscenes2lyft
       method: input_fusion_teacher
       seed: 0
       teacher: data/teacher/nuscenes2lyft-input_fusion-0
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-input_fusion_teacher-1:
       shift: nuscenes2lyft
       method: input_fusion_teacher
       seed: 1
       teacher: data/teacher/nuscenes2lyft-input_fusion-1
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-input_fusion_teacher-2:
       shift: nuscenes2lyft
       method: input_fusion_teacher
       seed: 2
       teacher: data/teacher/nuscenes2lyft-input_fusion-2
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-dualcross-0:
       shift: nuscenes2lyft
       method: dualcross
       seed: 0
       teacher: data/teacher/nuscenes2lyft-lidar_teacher-0
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-dualcross-1:
       shift: nuscenes2lyft
       method: dualcross
       seed: 1
       teacher: data/teacher/nuscenes2lyft-lidar_teacher-1
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-dualcross-2:
       shift: nuscenes2lyft
       method: dualcross
       seed: 2
       teacher: data/teacher/nuscenes2lyft-lidar_teacher-2
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-bn_adapt-0:
       shift: nuscenes2lyft
       method: bn_adapt
       seed: 0
       teacher: data/splits/nuscenes2lyft.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-bn_adapt-1:
       shift: nuscenes2lyft
       method: bn_adapt
       seed: 1
       teacher: data/splits/nuscenes2lyft.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-bn_adapt-2:
       shift: nuscenes2lyft
       method: bn_adapt
       seed: 2
       teacher: data/splits/nuscenes2lyft.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-target_supervised-0:
       shift: nuscenes2lyft
       method: target_supervised
       seed: 0
       teacher: data/splits/nuscenes2lyft.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-target_supervised-1:
       shift: nuscenes2lyft
       method: target_supervised
       seed: 1
       teacher: data/splits/nuscenes2lyft.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-target_supervised-2:
       shift: nuscenes2lyft
       method: target_supervised
       seed: 2
       teacher: data/splits/nuscenes2lyft.json
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-lidar_teacher_on_target-0:
       shift: nuscenes2lyft
       method: lidar_teacher_on_target
       seed: 0
       teacher: data/teacher/nuscenes2lyft-lidar_teacher-0
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-lidar_teacher_on_target-1:
       shift: nuscenes2lyft
       method: lidar_teacher_on_target
       seed: 1
       teacher: data/teacher/nuscenes2lyft-lidar_teacher-1
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-lidar_teacher_on_target-2:
       shift: nuscenes2lyft
       method: lidar_teacher_on_target
       seed: 2
       teacher: data/teacher/nuscenes2lyft-lidar_teacher-2
       cache: data/cache
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
   evaluate:
     day2night-lss-0:
       shift: day2night
@@ -780,648 +996,1082 @@ runs:
       seed: 0
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/day2night-lss-0
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-lss-1:
       shift: day2night
       method: lss
       seed: 1
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/day2night-lss-1
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-lss-2:
       shift: day2night
       method: lss
       seed: 2
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/day2night-lss-2
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-wide_aug-0:
       shift: day2night
       method: wide_aug
       seed: 0
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/day2night-wide_aug-0
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-wide_aug-1:
       shift: day2night
       method: wide_aug
       seed: 1
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/day2night-wide_aug-1
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-wide_aug-2:
       shift: day2night
       method: wide_aug
       seed: 2
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/day2night-wide_aug-2
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-vanilla_da-0:
       shift: day2night
       method: vanilla_da
       seed: 0
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/day2night-vanilla_da-0
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-vanilla_da-1:
       shift: day2night
       method: vanilla_da
       seed: 1
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/day2night-vanilla_da-1
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-vanilla_da-2:
       shift: day2night
       method: vanilla_da
       seed: 2
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/day2night-vanilla_da-2
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-depth_supv_da-0:
       shift: day2night
       method: depth_supv_da
       seed: 0
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/day2night-depth_supv_da-0
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-depth_supv_da-1:
       shift: day2night
       method: depth_supv_da
       seed: 1
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/day2night-depth_supv_da-1
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-depth_supv_da-2:
       shift: day2night
       method: depth_supv_da
       seed: 2
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/day2night-depth_supv_da-2
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-input_fusion_teacher-0:
       shift: day2night
       method: input_fusion_teacher
       seed: 0
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/day2night-input_fusion_teacher-0
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-input_fusion_teacher-1:
       shift: day2night
       method: input_fusion_teacher
       seed: 1
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/day2night-input_fusion_teacher-1
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-input_fusion_teacher-2:
       shift: day2night
       method: input_fusion_teacher
       seed: 2
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/day2night-input_fusion_teacher-2
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-dualcross-0:
       shift: day2night
       method: dualcross
       seed: 0
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/day2night-dualcross-0
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-dualcross-1:
       shift: day2night
       method: dualcross
       seed: 1
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/day2night-dualcross-1
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-dualcross-2:
       shift: day2night
       method: dualcross
       seed: 2
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/day2night-dualcross-2
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-bn_adapt-0:
       shift: day2night
       method: bn_adapt
       seed: 0
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/day2night-bn_adapt-0
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-bn_adapt-1:
       shift: day2night
       method: bn_adapt
       seed: 1
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/day2night-bn_adapt-1
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-bn_adapt-2:
       shift: day2night
       method: bn_adapt
       seed: 2
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/day2night-bn_adapt-2
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-target_supervised-0:
       shift: day2night
       method: target_supervised
       seed: 0
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/day2night-target_supervised-0
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-target_supervised-1:
       shift: day2night
       method: target_supervised
       seed: 1
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/day2night-target_supervised-1
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-target_supervised-2:
       shift: day2night
       method: target_supervised
       seed: 2
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/day2night-target_supervised-2
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-lidar_teacher_on_target-0:
       shift: day2night
       method: lidar_teacher_on_target
       seed: 0
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/day2night-lidar_teacher_on_target-0
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-lidar_teacher_on_target-1:
       shift: day2night
       method: lidar_teacher_on_target
       seed: 1
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/day2night-lidar_teacher_on_target-1
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     day2night-lidar_teacher_on_target-2:
       shift: day2night
       method: lidar_teacher_on_target
       seed: 2
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/day2night-lidar_teacher_on_target-2
+      target_cache: data/cache
+      target_dep: data/splits/day2night.json
     dry2rain-lss-0:
       shift: dry2rain
       method: lss
       seed: 0
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/dry2rain-lss-0
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-lss-1:
       shift: dry2rain
       method: lss
       seed: 1
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/dry2rain-lss-1
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-lss-2:
       shift: dry2rain
       method: lss
       seed: 2
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/dry2rain-lss-2
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-wide_aug-0:
       shift: dry2rain
       method: wide_aug
       seed: 0
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/dry2rain-wide_aug-0
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-wide_aug-1:
       shift: dry2rain
       method: wide_aug
       seed: 1
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/dry2rain-wide_aug-1
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-wide_aug-2:
       shift: dry2rain
       method: wide_aug
       seed: 2
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/dry2rain-wide_aug-2
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-vanilla_da-0:
       shift: dry2rain
       method: vanilla_da
       seed: 0
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/dry2rain-vanilla_da-0
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-vanilla_da-1:
       shift: dry2rain
       method: vanilla_da
       seed: 1
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/dry2rain-vanilla_da-1
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-vanilla_da-2:
       shift: dry2rain
       method: vanilla_da
       seed: 2
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/dry2rain-vanilla_da-2
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-depth_supv_da-0:
       shift: dry2rain
       method: depth_supv_da
       seed: 0
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/dry2rain-depth_supv_da-0
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-depth_supv_da-1:
       shift: dry2rain
       method: depth_supv_da
       seed: 1
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/dry2rain-depth_supv_da-1
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-depth_supv_da-2:
       shift: dry2rain
       method: depth_supv_da
       seed: 2
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/dry2rain-depth_supv_da-2
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-input_fusion_teacher-0:
       shift: dry2rain
       method: input_fusion_teacher
       seed: 0
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/dry2rain-input_fusion_teacher-0
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-input_fusion_teacher-1:
       shift: dry2rain
       method: input_fusion_teacher
       seed: 1
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/dry2rain-input_fusion_teacher-1
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-input_fusion_teacher-2:
       shift: dry2rain
       method: input_fusion_teacher
       seed: 2
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/dry2rain-input_fusion_teacher-2
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-dualcross-0:
       shift: dry2rain
       method: dualcross
       seed: 0
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/dry2rain-dualcross-0
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-dualcross-1:
       shift: dry2rain
       method: dualcross
       seed: 1
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/dry2rain-dualcross-1
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-dualcross-2:
       shift: dry2rain
       method: dualcross
       seed: 2
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/dry2rain-dualcross-2
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-bn_adapt-0:
       shift: dry2rain
       method: bn_adapt
       seed: 0
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/dry2rain-bn_adapt-0
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-bn_adapt-1:
       shift: dry2rain
       method: bn_adapt
       seed: 1
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/dry2rain-bn_adapt-1
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-bn_adapt-2:
       shift: dry2rain
       method: bn_adapt
       seed: 2
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/dry2rain-bn_adapt-2
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-target_supervised-0:
       shift: dry2rain
       method: target_supervised
       seed: 0
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/dry2rain-target_supervised-0
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-target_supervised-1:
       shift: dry2rain
       method: target_supervised
       seed: 1
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/dry2rain-target_supervised-1
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-target_supervised-2:
       shift: dry2rain
       method: target_supervised
       seed: 2
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/dry2rain-target_supervised-2
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-lidar_teacher_on_target-0:
       shift: dry2rain
       method: lidar_teacher_on_target
       seed: 0
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/dry2rain-lidar_teacher_on_target-0
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-lidar_teacher_on_target-1:
       shift: dry2rain
       method: lidar_teacher_on_target
       seed: 1
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/dry2rain-lidar_teacher_on_target-1
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     dry2rain-lidar_teacher_on_target-2:
       shift: dry2rain
       method: lidar_teacher_on_target
       seed: 2
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/dry2rain-lidar_teacher_on_target-2
+      target_cache: data/cache
+      target_dep: data/splits/dry2rain.json
     boston2singapore-lss-0:
       shift: boston2singapore
       method: lss
       seed: 0
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/boston2singapore-lss-0
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-lss-1:
       shift: boston2singapore
       method: lss
       seed: 1
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/boston2singapore-lss-1
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-lss-2:
       shift: boston2singapore
       method: lss
       seed: 2
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/boston2singapore-lss-2
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-wide_aug-0:
       shift: boston2singapore
       method: wide_aug
       seed: 0
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/boston2singapore-wide_aug-0
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-wide_aug-1:
       shift: boston2singapore
       method: wide_aug
       seed: 1
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/boston2singapore-wide_aug-1
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-wide_aug-2:
       shift: boston2singapore
       method: wide_aug
       seed: 2
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/boston2singapore-wide_aug-2
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-vanilla_da-0:
       shift: boston2singapore
       method: vanilla_da
       seed: 0
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/boston2singapore-vanilla_da-0
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-vanilla_da-1:
       shift: boston2singapore
       method: vanilla_da
       seed: 1
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/boston2singapore-vanilla_da-1
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-vanilla_da-2:
       shift: boston2singapore
       method: vanilla_da
       seed: 2
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/boston2singapore-vanilla_da-2
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-depth_supv_da-0:
       shift: boston2singapore
       method: depth_supv_da
       seed: 0
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/boston2singapore-depth_supv_da-0
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-depth_supv_da-1:
       shift: boston2singapore
       method: depth_supv_da
       seed: 1
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/boston2singapore-depth_supv_da-1
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-depth_supv_da-2:
       shift: boston2singapore
       method: depth_supv_da
       seed: 2
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/boston2singapore-depth_supv_da-2
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-input_fusion_teacher-0:
       shift: boston2singapore
       method: input_fusion_teacher
       seed: 0
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/boston2singapore-input_fusion_teacher-0
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-input_fusion_teacher-1:
       shift: boston2singapore
       method: input_fusion_teacher
       seed: 1
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/boston2singapore-input_fusion_teacher-1
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-input_fusion_teacher-2:
       shift: boston2singapore
       method: input_fusion_teacher
       seed: 2
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/boston2singapore-input_fusion_teacher-2
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-dualcross-0:
       shift: boston2singapore
       method: dualcross
       seed: 0
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/boston2singapore-dualcross-0
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-dualcross-1:
       shift: boston2singapore
       method: dualcross
       seed: 1
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/boston2singapore-dualcross-1
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-dualcross-2:
       shift: boston2singapore
       method: dualcross
       seed: 2
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/boston2singapore-dualcross-2
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-bn_adapt-0:
       shift: boston2singapore
       method: bn_adapt
       seed: 0
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/boston2singapore-bn_adapt-0
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-bn_adapt-1:
       shift: boston2singapore
       method: bn_adapt
       seed: 1
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/boston2singapore-bn_adapt-1
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-bn_adapt-2:
       shift: boston2singapore
       method: bn_adapt
       seed: 2
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/boston2singapore-bn_adapt-2
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-target_supervised-0:
       shift: boston2singapore
       method: target_supervised
       seed: 0
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/boston2singapore-target_supervised-0
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-target_supervised-1:
       shift: boston2singapore
       method: target_supervised
       seed: 1
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/boston2singapore-target_supervised-1
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-target_supervised-2:
       shift: boston2singapore
       method: target_supervised
       seed: 2
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/boston2singapore-target_supervised-2
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-lidar_teacher_on_target-0:
       shift: boston2singapore
       method: lidar_teacher_on_target
       seed: 0
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/boston2singapore-lidar_teacher_on_target-0
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-lidar_teacher_on_target-1:
       shift: boston2singapore
       method: lidar_teacher_on_target
       seed: 1
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/boston2singapore-lidar_teacher_on_target-1
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     boston2singapore-lidar_teacher_on_target-2:
       shift: boston2singapore
       method: lidar_teacher_on_target
       seed: 2
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/boston2singapore-lidar_teacher_on_target-2
+      target_cache: data/cache
+      target_dep: data/splits/boston2singapore.json
     nuscenes2lyft-lss-0:
       shift: nuscenes2lyft
       method: lss
       seed: 0
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/nuscenes2lyft-lss-0
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-lss-1:
       shift: nuscenes2lyft
       method: lss
       seed: 1
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/nuscenes2lyft-lss-1
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-lss-2:
       shift: nuscenes2lyft
       method: lss
       seed: 2
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/nuscenes2lyft-lss-2
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-wide_aug-0:
       shift: nuscenes2lyft
       method: wide_aug
       seed: 0
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/nuscenes2lyft-wide_aug-0
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-wide_aug-1:
       shift: nuscenes2lyft
       method: wide_aug
       seed: 1
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/nuscenes2lyft-wide_aug-1
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-wide_aug-2:
       shift: nuscenes2lyft
       method: wide_aug
       seed: 2
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/nuscenes2lyft-wide_aug-2
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-vanilla_da-0:
       shift: nuscenes2lyft
       method: vanilla_da
       seed: 0
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/nuscenes2lyft-vanilla_da-0
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-vanilla_da-1:
       shift: nuscenes2lyft
       method: vanilla_da
       seed: 1
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/nuscenes2lyft-vanilla_da-1
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-vanilla_da-2:
       shift: nuscenes2lyft
       method: vanilla_da
       seed: 2
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/nuscenes2lyft-vanilla_da-2
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-depth_supv_da-0:
       shift: nuscenes2lyft
       method: depth_supv_da
       seed: 0
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/nuscenes2lyft-depth_supv_da-0
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-depth_supv_da-1:
       shift: nuscenes2lyft
       method: depth_supv_da
       seed: 1
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/nuscenes2lyft-depth_supv_da-1
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-depth_supv_da-2:
       shift: nuscenes2lyft
       method: depth_supv_da
       seed: 2
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/nuscenes2lyft-depth_supv_da-2
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-input_fusion_teacher-0:
       shift: nuscenes2lyft
       method: input_fusion_teacher
       seed: 0
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/nuscenes2lyft-input_fusion_teacher-0
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-input_fusion_teacher-1:
       shift: nuscenes2lyft
       method: input_fusion_teacher
       seed: 1
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/nuscenes2lyft-input_fusion_teacher-1
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-input_fusion_teacher-2:
       shift: nuscenes2lyft
       method: input_fusion_teacher
       seed: 2
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/nuscenes2lyft-input_fusion_teacher-2
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-dualcross-0:
       shift: nuscenes2lyft
       method: dualcross
       seed: 0
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/nuscenes2lyft-dualcross-0
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-dualcross-1:
       shift: nuscenes2lyft
       method: dualcross
       seed: 1
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/nuscenes2lyft-dualcross-1
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-dualcross-2:
       shift: nuscenes2lyft
       method: dualcross
       seed: 2
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/nuscenes2lyft-dualcross-2
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-bn_adapt-0:
       shift: nuscenes2lyft
       method: bn_adapt
       seed: 0
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/nuscenes2lyft-bn_adapt-0
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-bn_adapt-1:
       shift: nuscenes2lyft
       method: bn_adapt
       seed: 1
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/nuscenes2lyft-bn_adapt-1
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-bn_adapt-2:
       shift: nuscenes2lyft
       method: bn_adapt
       seed: 2
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/nuscenes2lyft-bn_adapt-2
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-target_supervised-0:
       shift: nuscenes2lyft
       method: target_supervised
       seed: 0
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/nuscenes2lyft-target_supervised-0
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-target_supervised-1:
       shift: nuscenes2lyft
       method: target_supervised
       seed: 1
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/nuscenes2lyft-target_supervised-1
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-target_supervised-2:
       shift: nuscenes2lyft
       method: target_supervised
       seed: 2
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/nuscenes2lyft-target_supervised-2
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-lidar_teacher_on_target-0:
       shift: nuscenes2lyft
       method: lidar_teacher_on_target
       seed: 0
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/nuscenes2lyft-lidar_teacher_on_target-0
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-lidar_teacher_on_target-1:
       shift: nuscenes2lyft
       method: lidar_teacher_on_target
       seed: 1
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/nuscenes2lyft-lidar_teacher_on_target-1
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
     nuscenes2lyft-lidar_teacher_on_target-2:
       shift: nuscenes2lyft
       method: lidar_teacher_on_target
       seed: 2
       cache: data/cache
       sweeps: 3
+      severity: null
+      model: data/student/nuscenes2lyft-lidar_teacher_on_target-2
+      target_cache: data/cache
+      target_dep: data/splits/nuscenes2lyft.json
+  world_severity: {}
+  cache_severity: {}
   det_labels: {}
   train_det: {}
   evaluate_det: {}

@@ -493,6 +493,9 @@ class Params:
         if self.source.dataset == "synthetic" and "lidar_density" in chosen and self.world.sweeps_per_keyframe < 4:
             problems.append(f"tables: lidar_density trains with 1-5 aggregated LiDAR sweeps: set "
                             f"world.sweeps_per_keyframe to 4 (got {self.world.sweeps_per_keyframe})")
+        if self.source.dataset != "synthetic" and "severity_dial" in chosen:
+            problems.append("tables: severity_dial renders the target domain at other severities, which needs the "
+                            "synthetic world (source.dataset: synthetic)")
         if self.source.dataset == "synthetic" and self.depth_gt.nsweeps > self.world.sweeps_per_keyframe + 1:
             problems.append(f"depth_gt.nsweeps: {self.depth_gt.nsweeps} sweeps need world.sweeps_per_keyframe "
                             f">= {self.depth_gt.nsweeps - 1}, got {self.world.sweeps_per_keyframe}")

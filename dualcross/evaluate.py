@@ -226,12 +226,13 @@ def register_model(run, run_dir, current, info: dict, classes: list[str], batch,
 
 
 def evaluate_run(run_dir, splits_dir, cache_root, out_dir, current, stage: str = "evaluate",
-                 metrics_path=None) -> dict:
+                 metrics_path=None, target_cache=None) -> dict:
     """Evaluate a run folder (dualcross.train.run) on its shift's target val and source val with
     the params it was trained with; writes the metrics JSON (``metrics_path``, default
     ``<out>/metrics.json``) and ``<out>/pictures/``, and logs one MLflow run. ``current`` are the
     current params: their ``eval`` and ``tracking`` sections are used, and they fill params keys
-    added since the checkpoint was written."""
+    added since the checkpoint was written. ``target_cache``: the cache of the target-val images
+    when it is not ``cache_root`` (the severity dial; source val and FoV matching read the main one)."""
     from pathlib import Path
 
     from dualcross import distributed
@@ -244,10 +245,11 @@ def evaluate_run(run_dir, splits_dir, cache_root, out_dir, current, stage: str =
     try:
         runtime = configure(cfg.threads, cfg.precision, cfg.device, dist.local_rank if dist.active else None)
         network, params, info = load_network(run_dir, cache_geometry=True, current=current)
+        caches = (cache_root, target_cache or cache_root)
         if not dist.is_main:
-            _evaluate_shards(network, run_dir, splits_dir, cache_root, params, info, cfg, runtime, dist)
+            _evaluate_shards(network, run_dir, splits_dir, caches, params, info, cfg, runtime, dist)
             return {}
-        metrics = _evaluate_main(network, params, info, run_dir, splits_dir, cache_root, out_dir, current,
+        metrics = _evaluate_main(network, params, info, run_dir, splits_dir, caches, out_dir, current,
                                  stage, metrics_path, cfg, experiment, runtime, dist)
     finally:
         distributed.teardown(dist)
@@ -265,18 +267,20 @@ def _splits(manifest: dict, cache_root, params, method_name: str = "") -> dict:
             "source_val": (manifest["source"], manifest["source_val"], 0, None)}
 
 
-def _shard_metrics(network, manifest, cache_root, params, info, cfg, runtime, dist) -> tuple[dict, dict]:
-    """({split: metrics}, {split: its whole dataset}); each rank evaluates its block of samples."""
+def _shard_metrics(network, manifest, caches, params, info, cfg, runtime, dist) -> tuple[dict, dict]:
+    """({split: metrics}, {split: its whole dataset}); each rank evaluates its block of samples.
+    ``caches``: (the main cache, the target-val images' cache)."""
     from torch.utils.data import Subset
 
     from dualcross.train.data import eval_loader, make_dataset
     paint = info["network"] == "input_fusion"
     metrics, datasets = {}, {}
-    for name, (domain, scenes, label, focal) in _splits(manifest, cache_root, params, info["method"]).items():
+    for name, (domain, scenes, label, focal) in _splits(manifest, caches[0], params, info["method"]).items():
         if not scenes:
             metrics[name] = None
             continue
-        datasets[name] = make_dataset(cache_root, domain, scenes, params, train=False, label=label,
+        root = caches[1] if name == "target_val" else caches[0]
+        datasets[name] = make_dataset(root, domain, scenes, params, train=False, label=label,
                                       seed=info["seed"], with_paint=paint, focal=focal)
         shard = datasets[name] if not dist.active else Subset(datasets[name], list(dist.shard(len(datasets[name]))))
         loader = eval_loader(shard, cfg.batch_size, cfg.num_workers)
@@ -285,15 +289,15 @@ def _shard_metrics(network, manifest, cache_root, params, info, cfg, runtime, di
     return metrics, datasets
 
 
-def _evaluate_shards(network, run_dir, splits_dir, cache_root, params, info, cfg, runtime, dist) -> None:
+def _evaluate_shards(network, run_dir, splits_dir, caches, params, info, cfg, runtime, dist) -> None:
     """A rank other than 0: its shards' sums go into rank 0's reduction; it writes nothing."""
     from dualcross.model.fuse import fuse_batchnorm
     from dualcross.train.data import load_manifest
     network = fuse_batchnorm(network).to(runtime.device, memory_format=torch.channels_last)
-    _shard_metrics(network, load_manifest(splits_dir, info["shift"]), cache_root, params, info, cfg, runtime, dist)
+    _shard_metrics(network, load_manifest(splits_dir, info["shift"]), caches, params, info, cfg, runtime, dist)
 
 
-def _evaluate_main(network, params, info, run_dir, splits_dir, cache_root, out_dir, current, stage,
+def _evaluate_main(network, params, info, run_dir, splits_dir, caches, out_dir, current, stage,
                    metrics_path, cfg, experiment, runtime, dist) -> dict:
     import dataclasses
     import shutil
@@ -318,7 +322,7 @@ def _evaluate_main(network, params, info, run_dir, splits_dir, cache_root, out_d
         metrics: dict = {"shift": info["shift"], "method": info["method"], "profile": info["profile"],
                          "seed": seed, "dataset": info["dataset"], "classes": classes,
                          "precision": runtime.precision, "params_m": count_parameters(network) / 1e6}
-        split_metrics, datasets = _shard_metrics(network, manifest, cache_root, params, info, cfg, runtime, dist)
+        split_metrics, datasets = _shard_metrics(network, manifest, caches, params, info, cfg, runtime, dist)
         metrics.update(split_metrics)
         target = datasets["target_val"]
         first = next(iter(eval_loader(target, 1)))

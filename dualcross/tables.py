@@ -24,6 +24,11 @@ scale_fov                   nuscenes2lyft: dualcross_no_scale_fov, dualcross_no_
 complexity                  day2night: oft, lss, dualcross (parameters; FPS is a benchmark's timing)
 separate_tasks              day2night: lss, vanilla_da, depth_supv_da (depth CEE; the segmentation column
                             on a frozen depth network is not built)
+severity_dial               day2night, dry2rain: lss, vanilla_da, dualcross with the target domain (night, rain)
+                            rendered at severities 0, 0.25, 0.5, 0.75 (and the main world's): a world of the
+                            target's scenes and a cache per severity (``world_severity@night0.25``,
+                            ``depth_gt_severity@night0.25``), DA students per severity (``...-night0.25``),
+                            every method evaluated on every severity (teachers, source-only students shared)
 lidar_density               day2night: dualcross, input_fusion_teacher, depth_supv_da, lidar_teacher_on_target
                             with the LiDAR of 1-5 aggregated sweeps: a training cache per sweep count
                             (stage ``depth_gt_sweeps@sweeps<k>``, nuScenes only), its own teachers, and
@@ -81,6 +86,7 @@ class TableRuns:
     methods: tuple[str, ...] | None
     description: str
     sweeps: tuple[int, ...] = ()
+    severities: tuple[float, ...] = ()     # the severity dial: the target domain at these severities
 
 
 TABLES: dict[str, TableRuns] = {
@@ -111,7 +117,17 @@ TABLES: dict[str, TableRuns] = {
     "lidar_density": TableRuns(("day2night",), ("dualcross", "input_fusion_teacher", "depth_supv_da",
                                                 "lidar_teacher_on_target"),
                                "target-val IoU against 1-5 aggregated LiDAR sweeps (a figure)", sweeps=(1, 2, 3, 4, 5)),
+    "severity_dial": TableRuns(("day2night", "dry2rain"), ("lss", "vanilla_da", "dualcross"),
+                               "target-val IoU against the severity of night and of rain (a figure)",
+                               severities=(0.0, 0.25, 0.5, 0.75)),
 }
+# the severity dial's factor of a shift: (target domain, world param)
+DIAL_FACTORS = {"day2night": ("night", "illumination"), "dry2rain": ("rain", "weather")}
+
+
+def severity_tag(shift: str, severity: float) -> str:
+    """``night0.25``: the suffix of a severity world, cache and run of the dial."""
+    return f"{DIAL_FACTORS[shift][0]}{severity:g}"
 PROFILE_ENCODER = "profile"
 """A detection row's ``encoder`` when it keeps ``model.encoder`` (the stage's --encoder value)."""
 
@@ -163,11 +179,7 @@ def det_key(shift: str, row: DetRow, seed: int) -> str:
 
 
 # tables of the paper whose runs are not built yet, and what they need
-PLANNED: dict[str, str] = {
-    "severity_dial": "worlds at night / rain severities 0, 0.25, 0.5, 0.75, 1 (world.illumination / weather), "
-                     "their caches, and students that read source from the main cache and target from a "
-                     "severity's (the teachers and source-only students are shared)",
-}
+PLANNED: dict[str, str] = {}
 
 
 class TablesError(ValueError):
@@ -183,8 +195,9 @@ def expand(tables: list[str]) -> list[str]:
             if name in PLANNED:
                 raise TablesError(f"tables: {name!r} is not built yet: it needs {PLANNED[name]}")
             if name not in TABLES and name not in DETECTION_TABLES:
+                planned = f" (not built yet: {', '.join(PLANNED)})" if PLANNED else ""
                 raise TablesError(f"tables: {name!r} is not a table; known: all, "
-                                  f"{', '.join([*TABLES, *DETECTION_TABLES])} (not built yet: {', '.join(PLANNED)})")
+                                  f"{', '.join([*TABLES, *DETECTION_TABLES])}{planned}")
             if name not in out:
                 out.append(name)
     return out
@@ -240,11 +253,49 @@ def runs(tables: list[str], shifts: list[str], methods: list[str], seeds: list[i
             needed = _teacher_of(method)
             # the one teacher run the student reads; a student without one repeats its split file
             dep = f"data/teacher/{shift}-{needed}-{seed}{suffix(sweeps)}" if needed else f"data/splits/{shift}.json"
-            student[key] = {"shift": shift, "method": method, "seed": seed, "teacher": dep, "cache": cache(sweeps)}
+            split = f"data/splits/{shift}.json"
+            # target_cache: where the target images come from (the main runs: the cache itself, and
+            # the split file stands in as its dependency)
+            student[key] = {"shift": shift, "method": method, "seed": seed, "teacher": dep, "cache": cache(sweeps),
+                            "target_cache": cache(sweeps), "target_dep": split}
             evaluate[key] = {"shift": shift, "method": method, "seed": seed, "cache": cache(sweeps),
-                             "sweeps": sweeps or default_sweeps}
+                             "sweeps": sweeps or default_sweeps, "severity": None, "model": f"data/student/{key}",
+                             "target_cache": cache(sweeps), "target_dep": split}
+    worlds, dial_caches = _severity_runs([TABLES[t] for t in chosen if t in TABLES], seeds, student, evaluate)
     return {"cache": caches, "teacher": teacher, "student": student, "evaluate": evaluate,
+            "world_severity": worlds, "cache_severity": dial_caches,
             **detection_runs([t for t in chosen if t in DETECTION_TABLES], seeds)}
+
+
+def _severity_runs(tables: list[TableRuns], seeds: list[int], student: dict, evaluate: dict) -> tuple[dict, dict]:
+    """The severity dial's worlds, caches, students and evaluations (added to ``student`` and
+    ``evaluate``): per shift and severity, a world of the target domain's scenes at that severity
+    and its cache; a student of every method that reads target images (``uses_target``), trained
+    with the target from that cache; and an evaluation of every method on that cache's target
+    val, of its severity student or, for a source-only method, of its main run (shared). The main
+    world's severity is the main runs themselves."""
+    worlds: dict[str, dict] = {}
+    caches: dict[str, dict] = {}
+    for t in tables:
+        for severity in t.severities:
+            for shift in t.shifts:
+                tag = severity_tag(shift, severity)
+                domain = DIAL_FACTORS[shift][0]
+                worlds[tag] = {"only": domain, "severity": severity, "out": f"data/world-{tag}"}
+                caches[tag] = {"world": f"data/world-{tag}", "out": f"data/cache-{tag}"}
+                for method in t.methods:
+                    for seed in seeds:
+                        main = f"{shift}-{method}-{seed}"
+                        key = f"{main}-{tag}"
+                        target = f"data/cache-{tag}"
+                        if METHODS[method].uses_target:
+                            student[key] = {**student[main], "target_cache": target, "target_dep": target}
+                            model = f"data/student/{key}"
+                        else:
+                            model = f"data/student/{main}"
+                        evaluate[key] = {**evaluate[main], "severity": severity, "model": model,
+                                         "target_cache": target, "target_dep": target}
+    return worlds, caches
 
 
 def detection_runs(tables: list[str], seeds: list[int]) -> dict[str, dict]:
@@ -326,6 +377,8 @@ def summary(all_runs: dict[str, dict], tables: list[str]) -> str:
     caches = f", {len(all_runs['cache'])} extra LiDAR caches" if all_runs["cache"] else ""
     det = (f"; detection: {len(all_runs['train_det'])} training and {len(all_runs['evaluate_det'])} evaluation runs"
            if all_runs.get("train_det") else "")
+    if all_runs.get("world_severity"):
+        caches += f", {len(all_runs['world_severity'])} severity worlds and caches"
     return (f"tables {', '.join(expand(tables))}: {len(all_runs['teacher'])} teacher, "
             f"{len(all_runs['student'])} student and {len(all_runs['evaluate'])} evaluation runs{caches}{det}")
 

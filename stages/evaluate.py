@@ -21,10 +21,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--model", required=True, help="run folder of stage teacher or student")
     ap.add_argument("--out", required=True, help="evaluation folder (pictures/, and metrics.json)")
     ap.add_argument("--metrics", default=None, help="metrics JSON (default <out>/metrics.json)")
+    ap.add_argument("--target-cache", default=None,
+                    help="cache of the target-val images when not --cache (table severity_dial)")
     args = ap.parse_args(argv)
     params = load(args.params)
     metrics = evaluate_run(Path(args.model), Path(args.splits), Path(args.cache), Path(args.out), params,
-                           metrics_path=args.metrics)
+                           metrics_path=args.metrics,
+                           target_cache=Path(args.target_cache) if args.target_cache else None)
     if not metrics:                     # a rank other than 0 of a sharded evaluation writes nothing
         return 0
     iou = metrics["target_val"]["iou"] if metrics["target_val"] else {}

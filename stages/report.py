@@ -63,12 +63,20 @@ def main(argv: list[str] | None = None) -> int:
     from dualcross.tables import TABLES, expand
     nsweeps = params.depth_gt.nsweeps
     aliases = {key: f"{e['method']}@sweeps{e['sweeps']}" for key, e in evaluations.items() if e["sweeps"] != nsweeps}
+    from dualcross.tables import severity_tag
+    aliases.update({key: f"{e['method']}@{severity_tag(e['shift'], e['severity'])}" for key, e in evaluations.items()
+                    if e.get("severity") is not None})
     density = None
     if "lidar_density" in expand(list(params.tables)):
         t = TABLES["lidar_density"]
         density = {"shift": t.shifts[0], "methods": list(t.methods), "sweeps": list(t.sweeps), "default": nsweeps}
+    dial = None
+    if "severity_dial" in expand(list(params.tables)):
+        t = TABLES["severity_dial"]
+        dial = {"shifts": list(t.shifts), "methods": list(t.methods), "severities": list(t.severities),
+                "main": {"day2night": params.world.illumination.severity, "dry2rain": params.world.weather.severity}}
     context = {"shifts": list(params.shifts), "methods": list(params.methods), "seeds": list(params.seeds),
-               "configured": configured, "tables": list(params.tables), "density": density,
+               "configured": configured, "tables": list(params.tables), "density": density, "dial": dial,
                "det_tables": [t for t in expand(list(params.tables)) if t in DETECTION_TABLES],
                "profile": params.profile, "dataset": params.source.dataset,
                "params_digest": params_digest(stage_params(params)["report"])}

@@ -42,13 +42,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--teacher", default=None, help="the teacher's run folder")
     ap.add_argument("--teachers", default=None, help="folder of <shift>-<teacher method> run folders")
     ap.add_argument("--objective", default=None, help="the method's objective JSON (stage objective)")
+    ap.add_argument("--target-cache", default=None,
+                    help="cache of the target images when not --cache (table severity_dial)")
     args = ap.parse_args(argv)
     params = load(args.params)
     weights = read_objective(Path(args.objective), args.method) if args.objective else None
     try:
         execute(params, args.method, args.shift, Path(args.splits), Path(args.cache), Path(args.out),
                 teacher_folder(args), stage="student", seed=args.seed, resume=not args.no_resume,
-                stop_after=args.stop_after, weights=weights, losses=args.losses, train_metrics=args.train_metrics)
+                stop_after=args.stop_after, weights=weights, losses=args.losses, train_metrics=args.train_metrics,
+                target_cache=Path(args.target_cache) if args.target_cache else None)
     except DivergenceError as err:      # one line, no traceback: the message says what and where
         raise SystemExit(f"student {args.shift} {args.method} seed {args.seed}: {err}") from None
     if args.losses and get_method(args.method).kind == "evaluate_only":

@@ -56,19 +56,19 @@ def test_tables_share_runs_and_nothing_is_trained_twice():
              | {("lyft2nuscenes", "lss")}
              | {("day2night", m) for m in ("input_fusion_teacher", "lidar_teacher_on_target")}
              | {(s, m) for s in ("boston2singapore", "dry2rain", "nuscenes2lyft") for m in ("lss", "lss_dp", "dualcross")}
-             | {("boston2singapore", m) for m in ("lss", "vanilla_da", "progressive_da", "dualcross")})
-    assert {k.rsplit("-", 1)[0] for k in runs(["all"], ["day2night"], ["lss"], [0])["student"]
-            if "-sweeps" not in k} == {f"{s}-{m}" for s, m in pairs}
+             | {("boston2singapore", m) for m in ("lss", "vanilla_da", "progressive_da", "dualcross")}
+             | {("dry2rain", m) for m in ("lss", "vanilla_da", "dualcross")})       # the severity dial's main runs
+    main_runs = {k for k in runs(["all"], ["day2night"], ["lss"], [0])["student"]
+                 if "-sweeps" not in k and not k.split("-")[-1].startswith(("night", "rain"))}
+    assert {k.rsplit("-", 1)[0] for k in main_runs} == {f"{s}-{m}" for s, m in pairs}
 
 
 def test_unknown_and_planned_tables_are_refused_by_the_params_check(tmp_path):
     from dualcross.config import ConfigError, load
     assert expand(["all"]) == ["main", "baselines", "lyft2nuscenes", "ablation_modules", "naive_lidar_supervision",
                                "mixed_domain", "depth_supervision", "teacher_supervision", "different_domain_gaps",
-                               "scale_fov", "complexity", "separate_tasks", "lidar_density", "detection_msds",
-                               "detection_ms"]
-    with pytest.raises(TablesError, match="'severity_dial' is not built yet: it needs worlds at night"):
-        expand(["severity_dial"])
+                               "scale_fov", "complexity", "separate_tasks", "lidar_density", "severity_dial",
+                               "detection_msds", "detection_ms"]
     raw = yaml.safe_load((REPO / "params.yaml").read_text())
     raw["tables"] = ["main", "mian"]
     path = tmp_path / "params.yaml"

@@ -235,6 +235,7 @@ def write_figures(records: list[dict], context: dict, out: Path, curves: Path | 
     out.mkdir(parents=True, exist_ok=True)
     wanted = {f"{kind}-{shift}.png" for shift in context["shifts"] for kind in ("loss", "iou")}
     wanted |= {"lidar-density.png"} if context.get("density") else set()
+    wanted |= {"severity-dial.png"} if context.get("dial") else set()
     for stale in sorted(out.glob("*.png")):       # the folder holds this run's figures only
         if stale.name not in wanted:
             stale.unlink()
@@ -248,7 +249,66 @@ def write_figures(records: list[dict], context: dict, out: Path, curves: Path | 
                 (out / f"{s.kind}-{shift}.png").unlink(missing_ok=True)
     if context.get("density"):
         shown["lidar_density"] = [density_figure(records, context, out)]
+    if context.get("dial"):
+        shown["severity_dial"] = [dial_figure(records, context, out)]
     return shown
+
+
+def dial_points(lookup: Lookup, dial: dict, shift: str, method: str, cls: str) -> list[tuple[float, dict]]:
+    """(severity, aggregate record) of a method on a shift and class along the dial: the dial's
+    severities, then the main world's (the main runs)."""
+    from dualcross.tables import severity_tag
+    pts = [(sev, lookup.aggregate(shift, f"{method}@{severity_tag(shift, sev)}", cls)) for sev in dial["severities"]]
+    pts.append((dial["main"][shift], lookup.aggregate(shift, method, cls)))
+    return [(sev, a) for sev, a in sorted(pts, key=lambda p: p[0]) if a]
+
+
+def dial_figure(records: list[dict], context: dict, out: Path) -> Shown:
+    """Target-val IoU % against the severity of night (day→night) and of rain (dry→rain): a row
+    per shift, a panel per class, a line per method with the 95 % interval over seeds as error
+    bars (table severity_dial)."""
+    dial = context["dial"]
+    lookup = Lookup(records)
+    shifts = dial["shifts"]
+    if not any(dial_points(lookup, dial, sh, m, c) for sh in shifts for m in dial["methods"]
+               for c in ("vehicle", "road", "lane")):
+        (out / "severity-dial.png").unlink(missing_ok=True)
+        return Shown("dial", "severity_dial", None, "No severity-dial figure: none of its evaluations has run yet "
+                     "(`dvc repro --glob 'evaluate@*-night*' 'evaluate@*-rain*'` and the main runs).")
+    with default_style():
+        from matplotlib.figure import Figure
+        fig = Figure(figsize=(13.0, 4.2 * len(shifts) + 0.6), dpi=DPI, layout="constrained")
+        axes = fig.subplots(len(shifts), 3, squeeze=False)
+        for row, shift in zip(axes, shifts):
+            factor = "night" if shift == "day2night" else "rain"
+            for ax, cls in zip(row, ("vehicle", "road", "lane")):
+                top = 1.0
+                for i, method in enumerate(dial["methods"]):
+                    pts = dial_points(lookup, dial, shift, method, cls)
+                    if not pts:
+                        continue
+                    top = max([top] + [a["value"] + (a["ci95"] or 0.0) for _, a in pts])
+                    ax.errorbar([sev + 0.012 * (i - 1) for sev, _ in pts], [a["value"] for _, a in pts],
+                                yerr=[a["ci95"] or 0.0 for _, a in pts], marker="o", capsize=3, color=colour(method),
+                                label=method_label(method))
+                ax.set_title(f"{SHIFT_NAMES.get(shift, shift)}, {cls}")
+                ax.set_ylim(0, top * 1.1)
+                ticks = sorted(set(dial["severities"]) | {dial["main"][shift]})
+                ax.set_xticks(ticks)
+                ax.set_xlim(min(ticks) - 0.06, max(ticks) + 0.06)
+                ax.set_xlabel(f"{factor} severity (0: rendered as {'day' if factor == 'night' else 'dry'}; "
+                              f"{dial['main'][shift]:g}: the main world)")
+                ax.grid(True, alpha=0.3)
+            row[0].set_ylabel("target-val IoU %")
+        handles, labels = axes[0][0].get_legend_handles_labels()
+        fig.legend(handles, labels, loc="outside lower center", ncol=max(1, len(labels)), fontsize=9, frameon=False)
+        fig.suptitle("The domain-shift dial: target-val IoU % against the severity of the shift, mean over seeds, "
+                     "error bar = 95 % interval", fontsize=12)
+        path = _save(fig, out / "severity-dial.png")
+    return Shown("dial", "severity_dial", path,
+                 "Target-val IoU % of LSS, Vanilla DA and DualCross as the target domain's night (rain) goes from "
+                 "none to the main world's; only the target images change, so the teachers and the source-only "
+                 "students are shared and the DA students are retrained per severity.")
 
 
 def density_figure(records: list[dict], context: dict, out: Path) -> Shown:

@@ -218,6 +218,10 @@ def render_page(doc: Document, claims: list[dict], context: dict, figures: dict[
         body.append(f'<section id="det-{esc(table)}"><h2>3D detection, {esc(table)}: box pictures</h2>\n'
                     + "\n".join(render_figure(p, f"{table}: detection picture") for p in pictures.get(f"det:{table}", []))
                     + "\n</section>")
+    if figures.get("severity_dial"):
+        body.append('<section id="severity-dial"><h2>The domain-shift dial</h2>\n'
+                    + render_figure(figures["severity_dial"][0], "target-val IoU against the severity of the shift")
+                    + "\n</section>")
     if figures.get("lidar_density"):
         body.append('<section id="lidar-density"><h2>LiDAR density</h2>\n'
                     + render_figure(figures["lidar_density"][0], "target-val IoU against aggregated LiDAR sweeps")

@@ -629,6 +629,44 @@ def lookup_records(lookup: "Lookup") -> list[dict]:
             for k, by_seed in lookup.per_seed.items() for seed in by_seed]
 
 
+def dial_section(lookup: "Lookup", context: dict) -> Section:
+    """Target-val IoU against the severity of night and of rain (table severity_dial): the numbers
+    of the figure ``severity-dial.png``."""
+    from dualcross.tables import TABLES, severity_tag
+    title = "The domain-shift dial: target-val IoU against the severity of night and of rain — beyond the paper"
+    dial = context.get("dial")
+    if not dial:
+        return Section("table-severity_dial", title, (
+            "Not chosen: `python -m dualcross.tables exp-run -S 'tables=[main,severity_dial]'` renders the target "
+            "domain (night, rain) at severities 0, 0.25, 0.5 and 0.75, retrains the DA students on each and "
+            "evaluates LSS, Vanilla DA and DualCross on each. No paper has these numbers.",))
+    severities = sorted(set(dial["severities"]) | set(dial["main"].values()))
+    header = ("shift", "method", "class") + tuple(f"severity {v:g}: this pipeline" for v in severities)
+    rows = []
+    for shift in dial["shifts"]:
+        for method in dial["methods"]:
+            for cls in ("vehicle", "road", "lane"):
+                cells = [Cell(SHIFT_NAMES.get(shift, shift)), Cell(method_label(method)), Cell(cls)]
+                for v in severities:
+                    main = v == dial["main"][shift]
+                    name = method if main else f"{method}@{severity_tag(shift, v)}"
+                    text = format_mean(lookup.aggregate(shift, name, cls))
+                    if text:
+                        cells.append(Cell(text, "ours"))
+                    elif v in dial["severities"] or main:
+                        key = f"{shift}-{method}-<seed>" + ("" if main else f"-{severity_tag(shift, v)}")
+                        cells.append(Cell(f"not run yet: `dvc repro evaluate@{key}`", "not_run"))
+                    else:
+                        cells.append(Cell("—", "blank"))
+                rows.append(tuple(cells))
+    intro = ("Target-val IoU %, mean ± half-width of the 95 % interval over the seeds, with the target domain "
+             "rendered at each severity (`world.illumination.severity` for night, `world.weather.severity` for "
+             "rain; 0: rendered as day / dry, the same scenes); the main world's severity is the main runs. Only the "
+             "target images change: the teachers and LSS are the main runs, Vanilla DA and DualCross are retrained "
+             "per severity. Figure: `reports/figures/severity-dial.png`.")
+    return Section("table-severity_dial", title, (intro, Table(header, tuple(rows))))
+
+
 def gap_blocks(lookup: "Lookup", shift: str, classes: list[str], context: dict) -> tuple[str | Table, ...]:
     """Source val beside target val (the domain gap) of every configured method on a shift."""
     methods = list(context["methods"])
@@ -681,6 +719,7 @@ def build_tables(records: list[dict], context: dict) -> Document:
     sections.append(separate_tasks_section(tables["separate_tasks"], lookup, context))
     sections.append(complexity_section(tables["complexity"], lookup, context))
     sections.append(density_section(lookup, context))
+    sections.append(dial_section(lookup, context))
     for tid in DET_TITLES:
         sections.append(detection_section(tables[tid], lookup, context))
     return Document("DualCross: this pipeline's numbers beside the paper's", INTRO, tuple(sections))

@@ -170,7 +170,8 @@ def _phases(method: Method, manifest: dict, params: Params, cache_root: Path, fo
 
 
 def run_fingerprint(trained: dict, method: Method, manifest: dict, cache_root: Path, seed: int,
-                    teacher_info: dict | None, weights: dict[str, float], boxes: Path | None = None) -> str:
+                    teacher_info: dict | None, weights: dict[str, float], boxes: Path | None = None,
+                    target_cache: Path | None = None) -> str:
     """What a run trains on: its stage's params (``trained``, dualcross.stage_params.trained_params),
     seed, scenes, the cache's content digest, the detection labels (``boxes``, a detection run) and
     its teacher. A checkpoint resumes only under the same fingerprint."""
@@ -178,6 +179,8 @@ def run_fingerprint(trained: dict, method: Method, manifest: dict, cache_root: P
     data = [cache_digest(Path(cache_root) / f) for f in sorted(folders)]
     if boxes is not None:
         data.append(hashlib.sha256(Path(boxes).read_bytes()).hexdigest())
+    if target_cache is not None:            # the severity dial: target images of another world
+        data.append(("target", cache_digest(Path(target_cache) / dataset_of(manifest["target"]))))
     teacher = None if teacher_info is None else (teacher_info["fingerprint"], teacher_info["steps"])
     return fingerprint(method.name, seed, trained, manifest, data, teacher, weights)
 
@@ -185,12 +188,15 @@ def run_fingerprint(trained: dict, method: Method, manifest: dict, cache_root: P
 def prepare(params: Params, method_name: str, shift: str, splits_dir: Path, cache_root: Path,
             out_dir: Path, teacher_dir: Path | None = None, weights: dict[str, float] | None = None,
             *, seed: int, dist: distributed.Dist = distributed.SINGLE, task: str = "segmentation",
-            encoder: str | None = None, det_labels: Path | None = None) -> tuple[RunSetup, dict]:
+            encoder: str | None = None, det_labels: Path | None = None,
+            target_cache: Path | None = None) -> tuple[RunSetup, dict]:
     """The RunSetup of a method on a shift with a training seed, and the run info to write when
     it ends. ``weights`` (from an objective file) replace ``method.weights(params)``; they must
     switch on the same terms. ``dist``: this process's place among several (dualcross.distributed).
     ``task`` "detection" trains the detection head on the BEV feature (L_GT from the boxes of the
-    det_labels folder ``det_labels``); ``encoder`` replaces model.encoder (with_encoder)."""
+    det_labels folder ``det_labels``); ``encoder`` replaces model.encoder (with_encoder).
+    ``target_cache``: the cache the target batches come from when it is not ``cache_root`` (the
+    severity dial: the target domain rendered at another severity)."""
     method = get_method(method_name)
     if method.kind == "evaluate_only":
         raise ValueError(f"method {method.name!r} is not trained; see write_pointer_run")
@@ -236,12 +242,16 @@ def prepare(params: Params, method_name: str, shift: str, splits_dir: Path, cach
         source = make_dataset(cache_root, manifest["source"], manifest["source_train"], params, train=True,
                               label=0, seed=seed, wide_aug=method.wide_aug, with_paint=method.needs_paint,
                               depth_target=method.depth_target)
-    phases = _phases(method, manifest, params, cache_root, focal, seed)
+    if target_cache is not None and Path(target_cache).resolve() == Path(cache_root).resolve():
+        target_cache = None
+    phases = _phases(method, manifest, params, cache_root if target_cache is None else Path(target_cache), focal,
+                     seed)
     batch_size = params.train.teacher_batch_size if method.kind == "teacher" else params.train.student_batch_size
     out_dir = Path(out_dir)
     trained = trained_params(params, "train_det" if task == "detection"
                              else "teacher" if method.kind == "teacher" else "student")
-    run_fp = run_fingerprint(trained, method, manifest, cache_root, seed, teacher_info, weights, boxes_file)
+    run_fp = run_fingerprint(trained, method, manifest, cache_root, seed, teacher_info, weights, boxes_file,
+                             target_cache)
     setup = RunSetup(model=model, teacher=teacher, weights=loss_weights, source=source, phases=phases,
                      batch_size=batch_size, train=params.train, seed=seed,
                      checkpoint=out_dir / CHECKPOINT, params=trained,
@@ -329,7 +339,7 @@ def execute(params: Params, method_name: str, shift: str, splits_dir: Path, cach
             teacher_dir: Path | None, stage: str, *, seed: int, resume: bool = True,
             stop_after: int | None = None, weights: dict[str, float] | None = None,
             losses: Path | None = None, train_metrics: Path | None = None, task: str = "segmentation",
-            encoder: str | None = None, det_labels: Path | None = None) -> dict:
+            encoder: str | None = None, det_labels: Path | None = None, target_cache: Path | None = None) -> dict:
     """Train (or, for an evaluate-only method, point at) a method's run folder, tracked as one
     MLflow run; returns the run info. The tracking store is opened before training. ``losses``
     (a plot file) and ``train_metrics`` are copies of the run folder's curve and summary."""
@@ -345,7 +355,8 @@ def execute(params: Params, method_name: str, shift: str, splits_dir: Path, cach
     dist = distributed.setup(params.train.devices * params.train.nodes, params.train.device)
     try:
         setup, info = prepare(params, method.name, shift, splits_dir, cache_root, out_dir, teacher_dir, weights,
-                              seed=seed, dist=dist, task=task, encoder=encoder, det_labels=det_labels)
+                              seed=seed, dist=dist, task=task, encoder=encoder, det_labels=det_labels,
+                              target_cache=target_cache)
         if not dist.is_main:                    # rank 0 writes every file and the MLflow run
             train(setup, _NoLog(), stop_after=stop_after, resume=resume)
             distributed.barrier(dist)

@@ -41,6 +41,8 @@ class SceneJob:
     log_name: str
     vehicle: str
     split: str = "train"      # train | val: the map region the ego drives in
+    night_domain: bool = False  # a member of the night / rain domain (its description says so), also
+    rain_domain: bool = False   # at severity 0, where it renders as day / dry (the severity dial)
 
 
 class FileLayout:

@@ -149,8 +149,13 @@ def plan_jobs(cfg: WorldConfig) -> list[SceneJob]:
                 name = f"{vehicle}-lidar0-{t0 * 1000}-{(t0 + 20_000_000) * 1000}"
             jobs.append(SceneJob(index=i, dataset=group.dataset, name=name, description="",
                                  location=group.location, night=night, rain=rain, seed=cfg.seed,
-                                 t0_us=t0, log_name=log, vehicle=vehicle, split=split))
+                                 t0_us=t0, log_name=log, vehicle=vehicle, split=split,
+                                 night_domain=group.night, rain_domain=group.rain))
     return jobs
+
+
+DOMAIN_FILTERS = {"night": lambda job: job.night_domain, "rain": lambda job: job.rain_domain}
+"""``generate(only=...)``: the scenes of one condition domain (a severity world of the dial)."""
 
 
 def scene_of(job: SceneJob, cfg: WorldConfig, scenery: Scenery) -> tuple[Scene, np.random.Generator]:
@@ -166,7 +171,9 @@ def _run_job(args):
     scenery = _SCENERY[job.location]
     scene, rng = scene_of(job, cfg, scenery)
     rig = make_rig(job.dataset, cfg.image_scale, cfg.lidar_azimuth_step_deg, cfg.rig.severity)
-    desc = _describe(scene, scenery.network, job.night > 0, job.rain > 0, rng) if job.dataset == "nuscenes" else ""
+    # the domain keywords follow the scene's group, not its strength: at severity 0 a night scene
+    # renders as day and is still a member of the night domain (the severity dial's 0 point)
+    desc = _describe(scene, scenery.network, job.night_domain, job.rain_domain, rng) if job.dataset == "nuscenes" else ""
     job = SceneJob(**{**asdict(job), "description": desc})
     tables = TableBuilder(job.dataset, "world")
     out = render_scene(job, scene, scenery, rig, cfg.samples_per_scene, cfg.sweeps_per_keyframe,
@@ -176,10 +183,17 @@ def _run_job(args):
     return out
 
 
-def generate(cfg: WorldConfig, out: Path, workers: int = 2) -> dict:
-    """Generate the world into ``out`` (see the module docstring); returns a summary dict."""
+def generate(cfg: WorldConfig, out: Path, workers: int = 2, only: str | None = None) -> dict:
+    """Generate the world into ``out`` (see the module docstring); returns a summary dict.
+    ``only`` ("night" or "rain") keeps the scenes of that domain: the same scenes, names and
+    tokens as the whole world's (a scene is a function of the world seed and its global index),
+    rendered with ``cfg``'s severities; the severity dial's target worlds."""
     out = Path(out)
     jobs = plan_jobs(cfg)
+    if only is not None:
+        if only not in DOMAIN_FILTERS:
+            raise ValueError(f"only: expected one of {sorted(DOMAIN_FILTERS)}, got {only!r}")
+        jobs = [j for j in jobs if DOMAIN_FILTERS[only](j)]
     locations = sorted({j.location for j in jobs})
     for loc in tqdm(locations, desc="world: maps", unit="map"):
         _SCENERY[loc] = build_location(loc, cfg)
