@@ -241,3 +241,51 @@ def test_report_renders_the_detection_tables():
     errors = {r[0].text: r for r in msds.blocks[3].rows}
     assert errors["DualCross"][1].text == "0.50 ± 0.00" and errors["DualCross"][4].text == "—"   # mAVE: NaN
     assert "3D detection under modality + domain shift" in render_markdown(doc)
+
+
+def test_perfect_head_outputs_decode_to_the_ground_truth(det_world):
+    """Head outputs made from the training targets themselves (heat logits of the target heat map,
+    box channels at the centre cells) decode, go to the global frame and score with the devkit like
+    the ground truth itself: encode, decode, the head's grid and the submission agree."""
+    from dualcross.detection.centerhead import decode
+    from dualcross.detection.evaluate import evaluate_submission
+    from dualcross.detection.labels import sample_labels
+    from dualcross.detection.model import BoxTable, detection_grid
+    from dualcross.detection.run_eval import boxes_of
+    from dualcross.detection.submission import boxes_of_labels, make_submission
+    from dualcross.data.sources import open_datasets
+    world, labels, _, tmp = det_world
+    params = load(world.params)
+    classes, grid = list(params.detection.classes), detection_grid(params.grid)
+    table = BoxTable.load(labels, "nuscenes", classes, grid, 2, 128)
+    data = open_datasets(world.world)["nuscenes"]
+    scenes = json.loads((world.splits / "singapore2boston.json").read_text())["target_val"]
+    tokens = [t for s in data.db.scene if s["name"] in scenes for t in data.sample_tokens(s["token"])]
+    targets = table.targets(tokens)
+    heat = targets.heatmap.clamp(1e-4, 1 - 1e-4)
+    b, k, nx, ny = heat.shape
+    box = torch.zeros(b, 10, nx * ny)
+    for i in range(b):
+        m = targets.mask[i]
+        box[i][:, targets.index[i][m]] = targets.box[i][m].T
+    output = {"heatmap": torch.log(heat / (1 - heat)), "box": box.reshape(b, 10, nx, ny)}
+    poses = {t: data.global_T_ego(t) for t in tokens}
+    decoded = decode(output, classes, grid, max_boxes=200, score_threshold=0.5)
+    ours = evaluate_submission(data.db, make_submission({t: boxes_of(d) for t, d in zip(tokens, decoded)}, poses),
+                               scenes, tmp / "perfect")
+    # the ground truth inside the grid (the head sees nothing beyond it), submitted as detections
+    inside = {}
+    for t in tokens:
+        lab = sample_labels(data, t)
+        cells = grid.cell_of(lab.centre)
+        inside[t] = boxes_of_labels(lab.take((cells[:, 0] >= 0) & (cells[:, 0] < nx) & (cells[:, 1] >= 0)
+                                             & (cells[:, 1] < ny)), attributes=False)
+    truth = evaluate_submission(data.db, make_submission(inside, poses), scenes, tmp / "truth")
+    assert ours.mean_ap > 0.3
+    assert ours.mean_ap == pytest.approx(truth.mean_ap, abs=0.01)
+    # per class as the ground truth within the grid (the devkit scores boxes out to 40-50 m, beyond
+    # the smoke grid's 24 m, hence APs below 1); the matched boxes sit where the truth is
+    for cls, ap in truth.class_ap.items():
+        assert ours.class_ap[cls] == pytest.approx(ap, abs=0.01), cls
+        if ap > 0:
+            assert ours.class_tp_errors[cls]["trans_err"] < 0.05 and ours.class_tp_errors[cls]["orient_err"] < 0.05, cls
