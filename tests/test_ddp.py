@@ -257,24 +257,29 @@ def test_a_stage_asked_for_two_processes_but_started_alone_says_how_to_start_it(
 # ------------------------------------------------------------------------------------------
 
 CLAIM = """
-import sys, time
+import os, sys, time
 from dualcross.runtime import claim_gpu
 print(claim_gpu(["gpu-a", "gpu-b"], sys.argv[1], wait_s=0.2), flush=True)
-time.sleep(float(sys.argv[2]))
+while sys.argv[2] and not os.path.exists(sys.argv[2]):    # hold the claim until released
+    time.sleep(0.05)
 """
 
 
 def test_parallel_stages_claim_different_gpus_and_a_third_waits_for_a_free_one(tmp_path):
     env = {**os.environ, "PYTHONPATH": str(REPO)}
 
-    def start(hold: float) -> subprocess.Popen:
-        return subprocess.Popen([sys.executable, "-c", CLAIM, str(tmp_path), str(hold)], env=env,
-                                stdout=subprocess.PIPE, text=True)
-    first, second = start(3.0), start(3.0)
+    release = tmp_path / "release"                      # no timing: the holders wait for this file
+
+    def start(hold: bool) -> subprocess.Popen:
+        return subprocess.Popen([sys.executable, "-c", CLAIM, str(tmp_path / "claims"), str(release) if hold else ""],
+                                env=env, stdout=subprocess.PIPE, text=True)
+    first, second = start(True), start(True)
     claimed = {int(first.stdout.readline()), int(second.stdout.readline())}
     assert claimed == {0, 1}
-    third = start(0.0)
-    out, _ = third.communicate(timeout=60)              # waits until one of the two ends
-    assert "all 2 GPUs are claimed" in out and int(out.strip().splitlines()[-1]) in (0, 1)
+    third = start(False)
+    assert "all 2 GPUs are claimed" in third.stdout.readline()   # it waits while both are held
+    release.touch()
+    out, _ = third.communicate(timeout=60)              # and takes one when its holder ends
+    assert int(out.strip().splitlines()[-1]) in (0, 1)
     for proc in (first, second):
         proc.wait(timeout=60)
