@@ -84,12 +84,12 @@ def detection_main(args) -> int:
             continue
         print(f"\n{name}: {setting.final_dim[0]}x{setting.final_dim[1]}, {setting.cams} cameras, "
               f"{setting.model.bev_decoder} decoder, the detection head on the BEV feature")
-        print(f"  {'camera detector':44s} {'params M':>9s} {'ms/frame':>9s} {'FPS':>7s} {'time / B0':>9s}")
+        print(f"  {'camera detector':62s} {'params M':>9s} {'ms/frame':>9s} {'FPS':>7s} {'time / B0':>9s}")
         rows = [(f"LSS / Depth-Supv DA / DualCross / MonoDistill, {enc}", *measure_detector(setting, enc, args.iters))
                 for enc in ("efficientnet_b0", "resnet50")]
         base = rows[0][2]
         for label, params, ms in rows:
-            print(f"  {label:44s} {params:9.2f} {ms:9.1f} {1e3 / ms:7.1f} {ms / base:9.2f}")
+            print(f"  {label:62s} {params:9.2f} {ms:9.1f} {1e3 / ms:7.1f} {ms / base:9.2f}")
     return 0
 
 
