@@ -60,9 +60,9 @@ def detect(network, loader, classes: list[str], grid, max_boxes: int, score_thre
     return out
 
 
-def box_picture(path: Path, labels: dict, det: Detections, grid, title: str, min_score: float = 0.3) -> Path:
-    """A BEV picture of one sample: ground-truth boxes and predicted boxes (score >= min_score),
-    ego car at the origin, with a legend."""
+def box_picture(path: Path, labels: dict, det: Detections, grid, title: str, top: int = 30) -> Path:
+    """A BEV picture of one sample: ground-truth boxes and the ``top`` predicted boxes by score
+    (opacity and the number beside each: its score), ego car at the origin, with a legend."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -77,10 +77,11 @@ def box_picture(path: Path, labels: dict, det: Detections, grid, title: str, min
     fig, ax = plt.subplots(figsize=(6.4, 6.4), dpi=100)
     for c, s, y in zip(labels["centre"], labels["size"], labels["yaw"]):
         ax.add_patch(Polygon(corners(c, s, y), closed=True, fill=False, edgecolor="tab:green", linewidth=1.6))
-    keep = det.score >= min_score
+    keep = np.argsort(-det.score)[:top]
     for c, s, y, sc in zip(det.centre[keep], det.size[keep], det.yaw[keep], det.score[keep]):
         ax.add_patch(Polygon(corners(c, s, y), closed=True, fill=False, edgecolor="tab:red", linewidth=1.0,
-                             alpha=float(min(1.0, 0.4 + sc))))
+                             alpha=float(min(1.0, 0.25 + sc))))
+        ax.annotate(f"{sc:.2f}", xy=(c[0], c[1]), fontsize=6, color="tab:red", ha="center", va="center")
     ax.add_patch(Polygon(corners((0, 0), (1.9, 4.6), 0.0), closed=True, color="black"))
     ax.annotate("", xy=(4.5, 0), xytext=(0, 0), arrowprops={"arrowstyle": "->", "color": "black"})
     ax.set_xlim(grid.xbound[0], grid.xbound[1])
@@ -90,7 +91,7 @@ def box_picture(path: Path, labels: dict, det: Detections, grid, title: str, min
     ax.set_ylabel("ego y (left), m")
     ax.set_title(title, fontsize=9)
     ax.legend(handles=[Polygon([[0, 0]], fill=False, edgecolor="tab:green", label="ground truth"),
-                       Polygon([[0, 0]], fill=False, edgecolor="tab:red", label=f"predicted (score >= {min_score})"),
+                       Polygon([[0, 0]], fill=False, edgecolor="tab:red", label=f"predicted, top {top} by score"),
                        Polygon([[0, 0]], color="black", label="ego car, arrow: forward")],
               loc="upper right", fontsize=8)
     ax.grid(True, linewidth=0.3)
