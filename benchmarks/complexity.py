@@ -33,6 +33,17 @@ from dualcross.model.network import count_parameters
 NETWORKS = (("OFT", "oft"), ("LSS / DualCross", "student"), ("MonoLayout", "monolayout"))
 
 
+def time_ms(once, iters: int) -> float:
+    """ms per call of ``once`` under inference mode, after two warm-up calls."""
+    with torch.inference_mode():
+        for _ in range(2):
+            once()
+        began = time.perf_counter()
+        for _ in range(iters):
+            once()
+    return (time.perf_counter() - began) / iters * 1e3
+
+
 def measure(setting, role: str, iters: int) -> tuple[float, float]:
     """(parameters M, ms per frame at batch 1) of a role's deployed network."""
     torch.manual_seed(0)
@@ -40,13 +51,7 @@ def measure(setting, role: str, iters: int) -> tuple[float, float]:
     params = count_parameters(net) / 1e6
     net = fuse_batchnorm(net.eval()).to(memory_format=torch.channels_last)
     batch = make_batch(setting, 1)
-    with torch.inference_mode():
-        for _ in range(2):
-            net(batch)
-        began = time.perf_counter()
-        for _ in range(iters):
-            net(batch)
-    return params, (time.perf_counter() - began) / iters * 1e3
+    return params, time_ms(lambda: net(batch), iters)
 
 
 def measure_detector(setting, encoder: str, iters: int) -> tuple[float, float]:
@@ -65,15 +70,7 @@ def measure_detector(setting, encoder: str, iters: int) -> tuple[float, float]:
     grid = detection_grid(setting.grid)
     batch = make_batch(setting, 1)
 
-    def once():
-        decode(net(batch).det, list(DETECTION_CLASSES), grid)
-    with torch.inference_mode():
-        for _ in range(2):
-            once()
-        began = time.perf_counter()
-        for _ in range(iters):
-            once()
-    return params, (time.perf_counter() - began) / iters * 1e3
+    return params, time_ms(lambda: decode(net(batch).det, list(DETECTION_CLASSES), grid), iters)
 
 
 def detection_main(args) -> int:

@@ -22,7 +22,6 @@ import json
 from pathlib import Path
 
 import numpy as np
-import torch
 from torch import nn
 
 from dualcross.config import GridConfig
@@ -118,7 +117,3 @@ def attach_targets(batches, table: BoxTable):
     import dataclasses
     for batch in batches:
         yield dataclasses.replace(batch, boxes=table.targets(batch.tokens))
-
-
-def move_targets(targets: Targets, device: torch.device) -> Targets:
-    return Targets(*(t.to(device) for t in (targets.heatmap, targets.box, targets.index, targets.mask)))

@@ -162,7 +162,7 @@ def evaluate_detection_run(run_dir: Path, splits_dir: Path, cache_root: Path, wo
         labels = BoxTable.load(Path(det_labels), "nuscenes", classes, grid, 1, 1)
         pictures = []
         for index in picture_indices(len(dataset), cfg.pictures):
-            token = dataset[index]["token"]
+            token = dataset.cache.samples[dataset.ids[index]]["token"]      # the record: no images decoded
             title = (f"{info['method']} ({info['encoder']})  {info['shift']}  seed {seed}  {split}  "
                      f"{token[:8]}\nmAP {100 * result.mean_ap:.1f}  NDS {100 * result.nd_score:.1f} (whole split)")
             pictures.append(box_picture(out_dir / "pictures" / f"{index:04d}_{token[:12]}.png",

@@ -22,7 +22,6 @@ from typing import Literal
 TERMS = ("T", "dp", "D1", "D2", "adv", "sf", "of", "or")
 """Loss terms beyond L_GT; the weight of term X is the top-level param ``lambda_X``. ``sf``, ``of``
 and ``or`` are MonoDistill's three distillation terms (detection only, dualcross.detection.distill)."""
-DETECTION_TERMS = frozenset({"sf", "of", "or"})
 
 
 @dataclass(frozen=True)
