@@ -8,7 +8,8 @@
 # Training and evaluation go through `stages.launch`, which runs the stage in its own process or,
 # when params ask for several devices (train.devices x train.nodes, eval.devices), under torchrun.
 # The teacher, student and evaluate stages are the runs of the chosen tables (param `tables`),
-# listed in runs.yaml (dualcross/tables.py); each student depends on the one teacher run it reads.
+# listed in runs.yaml (dualcross/tables.py); each student depends on the teacher runs it reads (its
+# teacher; a frozen-depth student also its depth network).
 #
 # Metrics (metrics/, reports/) and training curves (plots/) live outside the git-ignored data/
 # so that git versions them and `dvc exp show` / `dvc plots diff` compare revisions. No output
@@ -199,7 +200,7 @@ stages:
         python -m stages.launch --params params.yaml --section train -- stages.student --params params.yaml --splits data/splits --cache ${item.cache}
         --shift ${item.shift} --method ${item.method} --seed ${item.seed}
         --objective data/params/objective/${item.method}.json --teacher ${item.teacher}
-        --target-cache ${item.target_cache}
+        --depth-net ${item.depth_net} --target-cache ${item.target_cache}
         --out data/student/${key}
         --losses plots/student/${key}.csv
       deps:
@@ -221,6 +222,7 @@ stages:
         - data/splits/${item.shift}.json
         - ${item.cache}
         - ${item.teacher}             # the teacher run it reads (or its split file again)
+        - ${item.depth_net}           # the frozen depth network it lifts with (or its split file again)
         - ${item.target_dep}          # the severity dial's target cache (or its split file again)
       outs:
         - data/student/${key}:

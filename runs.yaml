@@ -130,6 +130,7 @@ runs:
       method: lss
       seed: 0
       teacher: data/splits/day2night.json
+      depth_net: data/splits/day2night.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/day2night.json
@@ -138,6 +139,7 @@ runs:
       method: lss
       seed: 1
       teacher: data/splits/day2night.json
+      depth_net: data/splits/day2night.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/day2night.json
@@ -146,6 +148,7 @@ runs:
       method: lss
       seed: 2
       teacher: data/splits/day2night.json
+      depth_net: data/splits/day2night.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/day2night.json
@@ -154,6 +157,7 @@ runs:
       method: wide_aug
       seed: 0
       teacher: data/splits/day2night.json
+      depth_net: data/splits/day2night.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/day2night.json
@@ -162,6 +166,7 @@ runs:
       method: wide_aug
       seed: 1
       teacher: data/splits/day2night.json
+      depth_net: data/splits/day2night.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/day2night.json
@@ -170,6 +175,7 @@ runs:
       method: wide_aug
       seed: 2
       teacher: data/splits/day2night.json
+      depth_net: data/splits/day2night.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/day2night.json
@@ -178,6 +184,7 @@ runs:
       method: vanilla_da
       seed: 0
       teacher: data/splits/day2night.json
+      depth_net: data/splits/day2night.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/day2night.json
@@ -186,6 +193,7 @@ runs:
       method: vanilla_da
       seed: 1
       teacher: data/splits/day2night.json
+      depth_net: data/splits/day2night.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/day2night.json
@@ -194,6 +202,7 @@ runs:
       method: vanilla_da
       seed: 2
       teacher: data/splits/day2night.json
+      depth_net: data/splits/day2night.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/day2night.json
@@ -202,6 +211,7 @@ runs:
       method: depth_supv_da
       seed: 0
       teacher: data/splits/day2night.json
+      depth_net: data/splits/day2night.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/day2night.json
@@ -210,6 +220,7 @@ runs:
       method: depth_supv_da
       seed: 1
       teacher: data/splits/day2night.json
+      depth_net: data/splits/day2night.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/day2night.json
@@ -218,6 +229,7 @@ runs:
       method: depth_supv_da
       seed: 2
       teacher: data/splits/day2night.json
+      depth_net: data/splits/day2night.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/day2night.json
@@ -226,6 +238,7 @@ runs:
       method: input_fusion_teacher
       seed: 0
       teacher: data/teacher/day2night-input_fusion-0
+      depth_net: data/splits/day2night.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/day2night.json
@@ -234,6 +247,7 @@ runs:
       method: input_fusion_teacher
       seed: 1
       teacher: data/teacher/day2night-input_fusion-1
+      depth_net: data/splits/day2night.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/day2night.json
@@ -242,6 +256,7 @@ runs:
       method: input_fusion_teacher
       seed: 2
       teacher: data/teacher/day2night-input_fusion-2
+      depth_net: data/splits/day2night.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/day2night.json
@@ -250,6 +265,7 @@ runs:
       method: dualcross
       seed: 0
       teacher: data/teacher/day2night-lidar_teacher-0
+      depth_net: data/splits/day2night.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/day2night.json
@@ -258,6 +274,7 @@ runs:
       method: dualcross
       seed: 1
       teacher: data/teacher/day2night-lidar_teacher-1
+      depth_net: data/splits/day2night.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/day2night.json
@@ -266,6 +283,7 @@ runs:
       method: dualcross
       seed: 2
       teacher: data/teacher/day2night-lidar_teacher-2
+      depth_net: data/splits/day2night.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/day2night.json
@@ -274,6 +292,7 @@ runs:
       method: bn_adapt
       seed: 0
       teacher: data/splits/day2night.json
+      depth_net: data/splits/day2night.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/day2night.json
@@ -282,6 +301,7 @@ runs:
       method: bn_adapt
       seed: 1
       teacher: data/splits/day2night.json
+      depth_net: data/splits/day2night.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/day2night.json
@@ -290,6 +310,7 @@ runs:
       method: bn_adapt
       seed: 2
       teacher: data/splits/day2night.json
+      depth_net: data/splits/day2night.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/day2night.json
@@ -298,6 +319,7 @@ runs:
       method: target_supervised
       seed: 0
       teacher: data/splits/day2night.json
+      depth_net: data/splits/day2night.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/day2night.json
@@ -306,6 +328,7 @@ runs:
       method: target_supervised
       seed: 1
       teacher: data/splits/day2night.json
+      depth_net: data/splits/day2night.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/day2night.json
@@ -314,6 +337,7 @@ runs:
       method: target_supervised
       seed: 2
       teacher: data/splits/day2night.json
+      depth_net: data/splits/day2night.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/day2night.json
@@ -322,6 +346,7 @@ runs:
       method: lidar_teacher_on_target
       seed: 0
       teacher: data/teacher/day2night-lidar_teacher-0
+      depth_net: data/splits/day2night.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/day2night.json
@@ -330,6 +355,7 @@ runs:
       method: lidar_teacher_on_target
       seed: 1
       teacher: data/teacher/day2night-lidar_teacher-1
+      depth_net: data/splits/day2night.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/day2night.json
@@ -338,6 +364,7 @@ runs:
       method: lidar_teacher_on_target
       seed: 2
       teacher: data/teacher/day2night-lidar_teacher-2
+      depth_net: data/splits/day2night.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/day2night.json
@@ -346,6 +373,7 @@ runs:
       method: lss
       seed: 0
       teacher: data/splits/dry2rain.json
+      depth_net: data/splits/dry2rain.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/dry2rain.json
@@ -354,6 +382,7 @@ runs:
       method: lss
       seed: 1
       teacher: data/splits/dry2rain.json
+      depth_net: data/splits/dry2rain.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/dry2rain.json
@@ -362,6 +391,7 @@ runs:
       method: lss
       seed: 2
       teacher: data/splits/dry2rain.json
+      depth_net: data/splits/dry2rain.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/dry2rain.json
@@ -370,6 +400,7 @@ runs:
       method: wide_aug
       seed: 0
       teacher: data/splits/dry2rain.json
+      depth_net: data/splits/dry2rain.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/dry2rain.json
@@ -378,6 +409,7 @@ runs:
       method: wide_aug
       seed: 1
       teacher: data/splits/dry2rain.json
+      depth_net: data/splits/dry2rain.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/dry2rain.json
@@ -386,6 +418,7 @@ runs:
       method: wide_aug
       seed: 2
       teacher: data/splits/dry2rain.json
+      depth_net: data/splits/dry2rain.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/dry2rain.json
@@ -394,6 +427,7 @@ runs:
       method: vanilla_da
       seed: 0
       teacher: data/splits/dry2rain.json
+      depth_net: data/splits/dry2rain.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/dry2rain.json
@@ -402,6 +436,7 @@ runs:
       method: vanilla_da
       seed: 1
       teacher: data/splits/dry2rain.json
+      depth_net: data/splits/dry2rain.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/dry2rain.json
@@ -410,6 +445,7 @@ runs:
       method: vanilla_da
       seed: 2
       teacher: data/splits/dry2rain.json
+      depth_net: data/splits/dry2rain.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/dry2rain.json
@@ -418,6 +454,7 @@ runs:
       method: depth_supv_da
       seed: 0
       teacher: data/splits/dry2rain.json
+      depth_net: data/splits/dry2rain.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/dry2rain.json
@@ -426,6 +463,7 @@ runs:
       method: depth_supv_da
       seed: 1
       teacher: data/splits/dry2rain.json
+      depth_net: data/splits/dry2rain.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/dry2rain.json
@@ -434,6 +472,7 @@ runs:
       method: depth_supv_da
       seed: 2
       teacher: data/splits/dry2rain.json
+      depth_net: data/splits/dry2rain.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/dry2rain.json
@@ -442,6 +481,7 @@ runs:
       method: input_fusion_teacher
       seed: 0
       teacher: data/teacher/dry2rain-input_fusion-0
+      depth_net: data/splits/dry2rain.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/dry2rain.json
@@ -450,6 +490,7 @@ runs:
       method: input_fusion_teacher
       seed: 1
       teacher: data/teacher/dry2rain-input_fusion-1
+      depth_net: data/splits/dry2rain.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/dry2rain.json
@@ -458,6 +499,7 @@ runs:
       method: input_fusion_teacher
       seed: 2
       teacher: data/teacher/dry2rain-input_fusion-2
+      depth_net: data/splits/dry2rain.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/dry2rain.json
@@ -466,6 +508,7 @@ runs:
       method: dualcross
       seed: 0
       teacher: data/teacher/dry2rain-lidar_teacher-0
+      depth_net: data/splits/dry2rain.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/dry2rain.json
@@ -474,6 +517,7 @@ runs:
       method: dualcross
       seed: 1
       teacher: data/teacher/dry2rain-lidar_teacher-1
+      depth_net: data/splits/dry2rain.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/dry2rain.json
@@ -482,6 +526,7 @@ runs:
       method: dualcross
       seed: 2
       teacher: data/teacher/dry2rain-lidar_teacher-2
+      depth_net: data/splits/dry2rain.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/dry2rain.json
@@ -490,6 +535,7 @@ runs:
       method: bn_adapt
       seed: 0
       teacher: data/splits/dry2rain.json
+      depth_net: data/splits/dry2rain.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/dry2rain.json
@@ -498,6 +544,7 @@ runs:
       method: bn_adapt
       seed: 1
       teacher: data/splits/dry2rain.json
+      depth_net: data/splits/dry2rain.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/dry2rain.json
@@ -506,6 +553,7 @@ runs:
       method: bn_adapt
       seed: 2
       teacher: data/splits/dry2rain.json
+      depth_net: data/splits/dry2rain.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/dry2rain.json
@@ -514,6 +562,7 @@ runs:
       method: target_supervised
       seed: 0
       teacher: data/splits/dry2rain.json
+      depth_net: data/splits/dry2rain.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/dry2rain.json
@@ -522,6 +571,7 @@ runs:
       method: target_supervised
       seed: 1
       teacher: data/splits/dry2rain.json
+      depth_net: data/splits/dry2rain.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/dry2rain.json
@@ -530,6 +580,7 @@ runs:
       method: target_supervised
       seed: 2
       teacher: data/splits/dry2rain.json
+      depth_net: data/splits/dry2rain.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/dry2rain.json
@@ -538,6 +589,7 @@ runs:
       method: lidar_teacher_on_target
       seed: 0
       teacher: data/teacher/dry2rain-lidar_teacher-0
+      depth_net: data/splits/dry2rain.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/dry2rain.json
@@ -546,6 +598,7 @@ runs:
       method: lidar_teacher_on_target
       seed: 1
       teacher: data/teacher/dry2rain-lidar_teacher-1
+      depth_net: data/splits/dry2rain.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/dry2rain.json
@@ -554,6 +607,7 @@ runs:
       method: lidar_teacher_on_target
       seed: 2
       teacher: data/teacher/dry2rain-lidar_teacher-2
+      depth_net: data/splits/dry2rain.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/dry2rain.json
@@ -562,6 +616,7 @@ runs:
       method: lss
       seed: 0
       teacher: data/splits/boston2singapore.json
+      depth_net: data/splits/boston2singapore.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/boston2singapore.json
@@ -570,6 +625,7 @@ runs:
       method: lss
       seed: 1
       teacher: data/splits/boston2singapore.json
+      depth_net: data/splits/boston2singapore.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/boston2singapore.json
@@ -578,6 +634,7 @@ runs:
       method: lss
       seed: 2
       teacher: data/splits/boston2singapore.json
+      depth_net: data/splits/boston2singapore.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/boston2singapore.json
@@ -586,6 +643,7 @@ runs:
       method: wide_aug
       seed: 0
       teacher: data/splits/boston2singapore.json
+      depth_net: data/splits/boston2singapore.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/boston2singapore.json
@@ -594,6 +652,7 @@ runs:
       method: wide_aug
       seed: 1
       teacher: data/splits/boston2singapore.json
+      depth_net: data/splits/boston2singapore.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/boston2singapore.json
@@ -602,6 +661,7 @@ runs:
       method: wide_aug
       seed: 2
       teacher: data/splits/boston2singapore.json
+      depth_net: data/splits/boston2singapore.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/boston2singapore.json
@@ -610,6 +670,7 @@ runs:
       method: vanilla_da
       seed: 0
       teacher: data/splits/boston2singapore.json
+      depth_net: data/splits/boston2singapore.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/boston2singapore.json
@@ -618,6 +679,7 @@ runs:
       method: vanilla_da
       seed: 1
       teacher: data/splits/boston2singapore.json
+      depth_net: data/splits/boston2singapore.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/boston2singapore.json
@@ -626,6 +688,7 @@ runs:
       method: vanilla_da
       seed: 2
       teacher: data/splits/boston2singapore.json
+      depth_net: data/splits/boston2singapore.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/boston2singapore.json
@@ -634,6 +697,7 @@ runs:
       method: depth_supv_da
       seed: 0
       teacher: data/splits/boston2singapore.json
+      depth_net: data/splits/boston2singapore.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/boston2singapore.json
@@ -642,6 +706,7 @@ runs:
       method: depth_supv_da
       seed: 1
       teacher: data/splits/boston2singapore.json
+      depth_net: data/splits/boston2singapore.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/boston2singapore.json
@@ -650,6 +715,7 @@ runs:
       method: depth_supv_da
       seed: 2
       teacher: data/splits/boston2singapore.json
+      depth_net: data/splits/boston2singapore.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/boston2singapore.json
@@ -658,6 +724,7 @@ runs:
       method: input_fusion_teacher
       seed: 0
       teacher: data/teacher/boston2singapore-input_fusion-0
+      depth_net: data/splits/boston2singapore.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/boston2singapore.json
@@ -666,6 +733,7 @@ runs:
       method: input_fusion_teacher
       seed: 1
       teacher: data/teacher/boston2singapore-input_fusion-1
+      depth_net: data/splits/boston2singapore.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/boston2singapore.json
@@ -674,6 +742,7 @@ runs:
       method: input_fusion_teacher
       seed: 2
       teacher: data/teacher/boston2singapore-input_fusion-2
+      depth_net: data/splits/boston2singapore.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/boston2singapore.json
@@ -682,6 +751,7 @@ runs:
       method: dualcross
       seed: 0
       teacher: data/teacher/boston2singapore-lidar_teacher-0
+      depth_net: data/splits/boston2singapore.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/boston2singapore.json
@@ -690,6 +760,7 @@ runs:
       method: dualcross
       seed: 1
       teacher: data/teacher/boston2singapore-lidar_teacher-1
+      depth_net: data/splits/boston2singapore.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/boston2singapore.json
@@ -698,6 +769,7 @@ runs:
       method: dualcross
       seed: 2
       teacher: data/teacher/boston2singapore-lidar_teacher-2
+      depth_net: data/splits/boston2singapore.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/boston2singapore.json
@@ -706,6 +778,7 @@ runs:
       method: bn_adapt
       seed: 0
       teacher: data/splits/boston2singapore.json
+      depth_net: data/splits/boston2singapore.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/boston2singapore.json
@@ -714,6 +787,7 @@ runs:
       method: bn_adapt
       seed: 1
       teacher: data/splits/boston2singapore.json
+      depth_net: data/splits/boston2singapore.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/boston2singapore.json
@@ -722,6 +796,7 @@ runs:
       method: bn_adapt
       seed: 2
       teacher: data/splits/boston2singapore.json
+      depth_net: data/splits/boston2singapore.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/boston2singapore.json
@@ -730,6 +805,7 @@ runs:
       method: target_supervised
       seed: 0
       teacher: data/splits/boston2singapore.json
+      depth_net: data/splits/boston2singapore.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/boston2singapore.json
@@ -738,6 +814,7 @@ runs:
       method: target_supervised
       seed: 1
       teacher: data/splits/boston2singapore.json
+      depth_net: data/splits/boston2singapore.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/boston2singapore.json
@@ -746,6 +823,7 @@ runs:
       method: target_supervised
       seed: 2
       teacher: data/splits/boston2singapore.json
+      depth_net: data/splits/boston2singapore.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/boston2singapore.json
@@ -754,6 +832,7 @@ runs:
       method: lidar_teacher_on_target
       seed: 0
       teacher: data/teacher/boston2singapore-lidar_teacher-0
+      depth_net: data/splits/boston2singapore.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/boston2singapore.json
@@ -762,6 +841,7 @@ runs:
       method: lidar_teacher_on_target
       seed: 1
       teacher: data/teacher/boston2singapore-lidar_teacher-1
+      depth_net: data/splits/boston2singapore.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/boston2singapore.json
@@ -770,6 +850,7 @@ runs:
       method: lidar_teacher_on_target
       seed: 2
       teacher: data/teacher/boston2singapore-lidar_teacher-2
+      depth_net: data/splits/boston2singapore.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/boston2singapore.json
@@ -778,6 +859,7 @@ runs:
       method: lss
       seed: 0
       teacher: data/splits/nuscenes2lyft.json
+      depth_net: data/splits/nuscenes2lyft.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/nuscenes2lyft.json
@@ -786,6 +868,7 @@ runs:
       method: lss
       seed: 1
       teacher: data/splits/nuscenes2lyft.json
+      depth_net: data/splits/nuscenes2lyft.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/nuscenes2lyft.json
@@ -794,6 +877,7 @@ runs:
       method: lss
       seed: 2
       teacher: data/splits/nuscenes2lyft.json
+      depth_net: data/splits/nuscenes2lyft.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/nuscenes2lyft.json
@@ -802,6 +886,7 @@ runs:
       method: wide_aug
       seed: 0
       teacher: data/splits/nuscenes2lyft.json
+      depth_net: data/splits/nuscenes2lyft.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/nuscenes2lyft.json
@@ -810,6 +895,7 @@ runs:
       method: wide_aug
       seed: 1
       teacher: data/splits/nuscenes2lyft.json
+      depth_net: data/splits/nuscenes2lyft.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/nuscenes2lyft.json
@@ -818,6 +904,7 @@ runs:
       method: wide_aug
       seed: 2
       teacher: data/splits/nuscenes2lyft.json
+      depth_net: data/splits/nuscenes2lyft.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/nuscenes2lyft.json
@@ -826,6 +913,7 @@ runs:
       method: vanilla_da
       seed: 0
       teacher: data/splits/nuscenes2lyft.json
+      depth_net: data/splits/nuscenes2lyft.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/nuscenes2lyft.json
@@ -834,6 +922,7 @@ runs:
       method: vanilla_da
       seed: 1
       teacher: data/splits/nuscenes2lyft.json
+      depth_net: data/splits/nuscenes2lyft.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/nuscenes2lyft.json
@@ -842,6 +931,7 @@ runs:
       method: vanilla_da
       seed: 2
       teacher: data/splits/nuscenes2lyft.json
+      depth_net: data/splits/nuscenes2lyft.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/nuscenes2lyft.json
@@ -850,6 +940,7 @@ runs:
       method: depth_supv_da
       seed: 0
       teacher: data/splits/nuscenes2lyft.json
+      depth_net: data/splits/nuscenes2lyft.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/nuscenes2lyft.json
@@ -858,6 +949,7 @@ runs:
       method: depth_supv_da
       seed: 1
       teacher: data/splits/nuscenes2lyft.json
+      depth_net: data/splits/nuscenes2lyft.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/nuscenes2lyft.json
@@ -866,6 +958,7 @@ runs:
       method: depth_supv_da
       seed: 2
       teacher: data/splits/nuscenes2lyft.json
+      depth_net: data/splits/nuscenes2lyft.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/nuscenes2lyft.json
@@ -874,6 +967,7 @@ runs:
       method: input_fusion_teacher
       seed: 0
       teacher: data/teacher/nuscenes2lyft-input_fusion-0
+      depth_net: data/splits/nuscenes2lyft.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/nuscenes2lyft.json
@@ -882,6 +976,7 @@ runs:
       method: input_fusion_teacher
       seed: 1
       teacher: data/teacher/nuscenes2lyft-input_fusion-1
+      depth_net: data/splits/nuscenes2lyft.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/nuscenes2lyft.json
@@ -890,6 +985,7 @@ runs:
       method: input_fusion_teacher
       seed: 2
       teacher: data/teacher/nuscenes2lyft-input_fusion-2
+      depth_net: data/splits/nuscenes2lyft.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/nuscenes2lyft.json
@@ -898,6 +994,7 @@ runs:
       method: dualcross
       seed: 0
       teacher: data/teacher/nuscenes2lyft-lidar_teacher-0
+      depth_net: data/splits/nuscenes2lyft.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/nuscenes2lyft.json
@@ -906,6 +1003,7 @@ runs:
       method: dualcross
       seed: 1
       teacher: data/teacher/nuscenes2lyft-lidar_teacher-1
+      depth_net: data/splits/nuscenes2lyft.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/nuscenes2lyft.json
@@ -914,6 +1012,7 @@ runs:
       method: dualcross
       seed: 2
       teacher: data/teacher/nuscenes2lyft-lidar_teacher-2
+      depth_net: data/splits/nuscenes2lyft.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/nuscenes2lyft.json
@@ -922,6 +1021,7 @@ runs:
       method: bn_adapt
       seed: 0
       teacher: data/splits/nuscenes2lyft.json
+      depth_net: data/splits/nuscenes2lyft.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/nuscenes2lyft.json
@@ -930,6 +1030,7 @@ runs:
       method: bn_adapt
       seed: 1
       teacher: data/splits/nuscenes2lyft.json
+      depth_net: data/splits/nuscenes2lyft.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/nuscenes2lyft.json
@@ -938,6 +1039,7 @@ runs:
       method: bn_adapt
       seed: 2
       teacher: data/splits/nuscenes2lyft.json
+      depth_net: data/splits/nuscenes2lyft.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/nuscenes2lyft.json
@@ -946,6 +1048,7 @@ runs:
       method: target_supervised
       seed: 0
       teacher: data/splits/nuscenes2lyft.json
+      depth_net: data/splits/nuscenes2lyft.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/nuscenes2lyft.json
@@ -954,6 +1057,7 @@ runs:
       method: target_supervised
       seed: 1
       teacher: data/splits/nuscenes2lyft.json
+      depth_net: data/splits/nuscenes2lyft.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/nuscenes2lyft.json
@@ -962,6 +1066,7 @@ runs:
       method: target_supervised
       seed: 2
       teacher: data/splits/nuscenes2lyft.json
+      depth_net: data/splits/nuscenes2lyft.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/nuscenes2lyft.json
@@ -970,6 +1075,7 @@ runs:
       method: lidar_teacher_on_target
       seed: 0
       teacher: data/teacher/nuscenes2lyft-lidar_teacher-0
+      depth_net: data/splits/nuscenes2lyft.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/nuscenes2lyft.json
@@ -978,6 +1084,7 @@ runs:
       method: lidar_teacher_on_target
       seed: 1
       teacher: data/teacher/nuscenes2lyft-lidar_teacher-1
+      depth_net: data/splits/nuscenes2lyft.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/nuscenes2lyft.json
@@ -986,6 +1093,7 @@ runs:
       method: lidar_teacher_on_target
       seed: 2
       teacher: data/teacher/nuscenes2lyft-lidar_teacher-2
+      depth_net: data/splits/nuscenes2lyft.json
       cache: data/cache
       target_cache: data/cache
       target_dep: data/splits/nuscenes2lyft.json

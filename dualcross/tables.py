@@ -22,8 +22,9 @@ different_domain_gaps       day2night, dry2rain: vanilla_da, dualcross_no_dp, du
                             dualcross_d1
 scale_fov                   nuscenes2lyft: dualcross_no_scale_fov, dualcross_no_fov, dualcross
 complexity                  day2night: oft, lss, dualcross (parameters; FPS is a benchmark's timing)
-separate_tasks              day2night: lss, vanilla_da, depth_supv_da (depth CEE; the segmentation column
-                            on a frozen depth network is not built)
+separate_tasks              day2night: lss, vanilla_da, depth_supv_da (the depth CEE column), and
+                            frozen_depth_lss, frozen_depth_da, frozen_depth_dualcross (the segmentation
+                            column: lifted with the frozen depth of a depth_net teacher-stage run)
 severity_dial               day2night, dry2rain: lss, vanilla_da, dualcross with the target domain (night, rain)
                             rendered at severities 0, 0.25, 0.5, 0.75 (and the main world's): a world of the
                             target's scenes and a cache per severity (``world_severity@night0.25``,
@@ -112,8 +113,9 @@ TABLES: dict[str, TableRuns] = {
                            "scaling augmentation and FoV matching, nuScenes→Lyft"),
     "complexity": TableRuns(("day2night",), ("oft", "lss", "dualcross"),
                             "parameter counts (FPS: python -m benchmarks.complexity, a timing)"),
-    "separate_tasks": TableRuns(("day2night",), ("lss", "vanilla_da", "depth_supv_da"),
-                                "depth CEE of the DA steps (the frozen-depth segmentation column is not built)"),
+    "separate_tasks": TableRuns(("day2night",), ("lss", "vanilla_da", "depth_supv_da", "frozen_depth_lss",
+                                                 "frozen_depth_da", "frozen_depth_dualcross"),
+                                "depth CEE of the DA steps, and segmentation on a frozen pretrained depth network"),
     "lidar_density": TableRuns(("day2night",), ("dualcross", "input_fusion_teacher", "depth_supv_da",
                                                 "lidar_teacher_on_target"),
                                "target-val IoU against 1-5 aggregated LiDAR sweeps (a figure)", sweeps=(1, 2, 3, 4, 5)),
@@ -208,6 +210,16 @@ def _teacher_of(method: str) -> str | None:
     return m.teacher or m.evaluates
 
 
+TEACHER_KINDS = ("lidar_teacher", "input_fusion", "depth_net")
+"""The teacher-stage methods, in the order their stages are listed."""
+
+
+def _teachers_of(method: str) -> tuple[str, ...]:
+    """Every teacher-stage run a student reads: the teacher it distils from (or evaluates) and the
+    depth network it lifts with."""
+    return tuple(t for t in (_teacher_of(method), METHODS[method].depth_net) if t)
+
+
 def runs(tables: list[str], shifts: list[str], methods: list[str], seeds: list[int],
          default_sweeps: int = 3) -> dict[str, dict]:
     """{"cache" | "teacher" | "student" | "evaluate": {stage key: item}} for dvc.yaml's foreach:
@@ -242,9 +254,9 @@ def runs(tables: list[str], shifts: list[str], methods: list[str], seeds: list[i
     evaluate: dict[str, dict] = {}
     for sweeps in sorted({k for _, _, k in ordered}):
         for shift in shift_order:                   # teachers in shift order, LiDAR teacher first
-            for kind in ("lidar_teacher", "input_fusion"):
+            for kind in TEACHER_KINDS:
                 for seed in seeds:
-                    if any(s == shift and _teacher_of(m) == kind and k == sweeps for s, m, k in ordered):
+                    if any(s == shift and kind in _teachers_of(m) and k == sweeps for s, m, k in ordered):
                         teacher[f"{shift}-{kind}-{seed}{suffix(sweeps)}"] = {
                             "shift": shift, "kind": kind, "seed": seed, "cache": cache(sweeps)}
     for shift, method, sweeps in ordered:
@@ -254,10 +266,12 @@ def runs(tables: list[str], shifts: list[str], methods: list[str], seeds: list[i
             # the one teacher run the student reads; a student without one repeats its split file
             dep = f"data/teacher/{shift}-{needed}-{seed}{suffix(sweeps)}" if needed else f"data/splits/{shift}.json"
             split = f"data/splits/{shift}.json"
+            depth = METHODS[method].depth_net       # the depth network a frozen_depth student lifts with
+            depth_dep = f"data/teacher/{shift}-{depth}-{seed}{suffix(sweeps)}" if depth else split
             # target_cache: where the target images come from (the main runs: the cache itself, and
             # the split file stands in as its dependency)
-            student[key] = {"shift": shift, "method": method, "seed": seed, "teacher": dep, "cache": cache(sweeps),
-                            "target_cache": cache(sweeps), "target_dep": split}
+            student[key] = {"shift": shift, "method": method, "seed": seed, "teacher": dep, "depth_net": depth_dep,
+                            "cache": cache(sweeps), "target_cache": cache(sweeps), "target_dep": split}
             evaluate[key] = {"shift": shift, "method": method, "seed": seed, "cache": cache(sweeps),
                              "sweeps": sweeps or default_sweeps, "severity": None, "model": f"data/student/{key}",
                              "target_cache": cache(sweeps), "target_dep": split}

@@ -131,7 +131,7 @@ def test_figures(runs):
 def test_tables_wording(runs):
     tables = (runs[0] / "tables.md").read_text()
     assert "tab:" not in tables
-    assert "not implemented: needs a segmentation student on a frozen pretrained depth network" in tables
+    assert "not chosen: the table `separate_tasks` runs it: `python -m dualcross.tables exp-run -S 'tables=[main,separate_tasks]'`" in tables
     assert "not chosen: the table `baselines` runs it: `python -m dualcross.tables exp-run -S 'tables=[main,baselines]'`" in tables
     assert "Not configured: add `dry2rain` to `shifts` in params.yaml, then `dvc repro`" in tables
     # wide_aug is no method of these params, but a table that runs it on day2night would fill the cell

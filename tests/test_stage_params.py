@@ -39,7 +39,8 @@ def test_a_loss_weight_reaches_only_the_methods_that_use_it():
     from dualcross.train.methods import METHODS
 
     def users(term: str) -> set[str]:
-        return {f"objective/{m}" for m, method in METHODS.items() if term in method.terms}
+        # a teacher-stage method (depth_net's L_dp) weighs its terms 1 and reads no lambda
+        return {f"objective/{m}" for m, method in METHODS.items() if term in method.terms and method.kind != "teacher"}
     assert users("T") >= {"objective/dualcross", "objective/input_fusion_teacher"}
     assert "objective/lss" not in users("T") | users("dp") | users("D1") and users("adv") == {"objective/monolayout"}
     assert users("sf") == users("of") == users("or") == {"objective/monodistill"}

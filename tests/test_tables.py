@@ -55,6 +55,7 @@ def test_tables_share_runs_and_nothing_is_trained_twice():
              | {("nuscenes2lyft", m) for m in ("dualcross_no_scale_fov", "dualcross_no_fov", "dualcross")}
              | {("lyft2nuscenes", "lss")}
              | {("day2night", m) for m in ("input_fusion_teacher", "lidar_teacher_on_target")}
+             | {("day2night", m) for m in ("frozen_depth_lss", "frozen_depth_da", "frozen_depth_dualcross")}
              | {(s, m) for s in ("boston2singapore", "dry2rain", "nuscenes2lyft") for m in ("lss", "lss_dp", "dualcross")}
              | {("boston2singapore", m) for m in ("lss", "vanilla_da", "progressive_da", "dualcross")}
              | {("dry2rain", m) for m in ("lss", "vanilla_da", "dualcross")})       # the severity dial's main runs

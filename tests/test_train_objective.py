@@ -89,7 +89,7 @@ def test_only_methods_with_the_teacher_term_read_lambda_T():
     readers = {name for name, m in METHODS.items() if "lambda_T" in m.param_keys()}
     assert readers == {"dualcross", "input_fusion_teacher", "dualcross_dp_majority", "dualcross_dp_random",
                        "dualcross_dp_softmax", "dualcross_soft_label", "dualcross_no_dp", "dualcross_no_da",
-                       "dualcross_d1", "dualcross_no_scale_fov", "dualcross_no_fov"}
+                       "dualcross_d1", "dualcross_no_scale_fov", "dualcross_no_fov", "frozen_depth_dualcross"}
     assert not any(k.startswith("lambda_") for k in get_method("lidar_teacher").param_keys())
 
 

@@ -5,6 +5,9 @@
 * lidar_teacher: the LiDAR-Teacher; camera features lifted with the LiDAR depth distribution
 * input_fusion:  the Input-fusion Teacher baseline; LiDAR (x, y, z) painted into the pixels as
                  three extra input channels, predicted depth (PointPainting-like, paper Sec. 4)
+* frozen_depth:  the separate-tasks table's segmentation network: lifts with the depth of a
+                 pretrained depth network (method depth_net), frozen; its own encoder gives
+                 the context features only
 * oft:           the OFT baseline: no depth at all, image features averaged into a voxel grid
                  (dualcross.model.oft)
 * monolayout:    the MonoLayout baseline: a learned per-camera top-down layout, put into the ego
@@ -22,7 +25,7 @@ from dualcross.model.spec import ModelConfig
 
 @dataclass(frozen=True)
 class Role:
-    depth_source: Literal["predicted", "lidar"]
+    depth_source: Literal["predicted", "lidar", "frozen"]
     in_channels: int
 
 
@@ -30,6 +33,7 @@ ROLES: dict[str, Role] = {
     "student": Role(depth_source="predicted", in_channels=3),
     "lidar_teacher": Role(depth_source="lidar", in_channels=3),
     "input_fusion": Role(depth_source="predicted", in_channels=6),
+    "frozen_depth": Role(depth_source="frozen", in_channels=3),
 }
 
 

@@ -7,7 +7,9 @@ frustum point), camera features (encoder, then depth (x) context: the "lift"), v
 Depth source: "predicted" lifts with the softmax of the encoder's depth logits (student,
 baselines); "lidar" lifts with ``batch.depth_gt``, the normalised LiDAR point-count distribution
 (zero where a cell has no point), and the encoder has no depth head (the LiDAR teacher,
-``CamEncode_DepthBin_GT``). The discriminators live with the training method, not here.
+``CamEncode_DepthBin_GT``); "frozen" lifts with the softmax of a second, frozen camera encoder's
+depth logits (a pretrained depth network's, loaded by dualcross.train.run), and the trained
+encoder gives only the context. The discriminators live with the training method, not here.
 """
 from __future__ import annotations
 
@@ -93,13 +95,24 @@ class GeometryCache:
 class LiftSplatMember(nn.Module):
     """One camera encoder + BEV decoder; a per_class network holds K of them."""
 
-    def __init__(self, cfg: ModelConfig, depth_bins: int, depth_source: Literal["predicted", "lidar"],
+    def __init__(self, cfg: ModelConfig, depth_bins: int, depth_source: Literal["predicted", "lidar", "frozen"],
                  in_channels: int, nz: int, num_classes: int) -> None:
         super().__init__()
         self.depth_source = depth_source
         self.encoder = CameraEncoder(cfg, in_channels, depth_bins if depth_source == "predicted" else 0)
         self.decoder = BevDecoder(cfg.context_channels * nz, num_classes, cfg.bev_decoder)
         self.depth_bins = depth_bins
+        # "frozen": the depth network, never trained here (no gradient, BatchNorm in eval mode)
+        self.depth_encoder = CameraEncoder(cfg, in_channels, depth_bins) if depth_source == "frozen" else None
+        if self.depth_encoder is not None:
+            self.depth_encoder.requires_grad_(False)
+            self.depth_encoder.eval()
+
+    def train(self, mode: bool = True) -> "LiftSplatMember":
+        super().train(mode)
+        if self.depth_encoder is not None:
+            self.depth_encoder.eval()      # its BatchNorm statistics stay the depth network's
+        return self
 
     def camera_features(self, batch: Batch) -> tuple[torch.Tensor, torch.Tensor | None, torch.Tensor]:
         """Lifted features (B, N, D, fH, fW, C), depth logits (B, N, D, fH, fW) or None, and the
@@ -110,7 +123,10 @@ class LiftSplatMember(nn.Module):
             assert batch.lidar_paint is not None, "the input-fusion network needs batch.lidar_paint"
             images = torch.cat([images, batch.lidar_paint], dim=2)            # (B, N, 6, H, W)
         depth_logits, context, neck = self.encoder(images.flatten(0, 1))      # (B*N, ., fH, fW)
-        if self.depth_source == "predicted":
+        if self.depth_source == "frozen":
+            with torch.no_grad():
+                depth_logits, _, _ = self.depth_encoder(images.flatten(0, 1))
+        if self.depth_source in ("predicted", "frozen"):
             depth = depth_logits.softmax(dim=1)                               # (B*N, D, fH, fW)
             depth_logits = depth_logits.unflatten(0, (batch_size, cams))      # (B, N, D, fH, fW)
         else:
@@ -146,15 +162,15 @@ class LiftSplatNet(nn.Module):
     """Batch -> NetOutput. ``final_dim`` is the (H, W) of the augmented input images."""
 
     def __init__(self, cfg: ModelConfig, grid: GridConfig, final_dim: tuple[int, int], num_classes: int,
-                 depth_source: Literal["predicted", "lidar"], in_channels: int,
+                 depth_source: Literal["predicted", "lidar", "frozen"], in_channels: int,
                  cache_geometry: bool = False) -> None:
         super().__init__()
         if grid.stride != CameraEncoder.stride:
             raise ValueError(f"grid.stride={grid.stride}: the camera encoder's fused features are at "
                              f"stride {CameraEncoder.stride} (DualCross's Up2 neck)")
-        if depth_source not in ("predicted", "lidar") or in_channels not in (3, 6):
+        if depth_source not in ("predicted", "lidar", "frozen") or in_channels not in (3, 6):
             raise ValueError(f"depth_source {depth_source!r} / in_channels {in_channels}: expected "
-                             f"'predicted' or 'lidar' / 3 or 6")
+                             f"'predicted', 'lidar' or 'frozen' / 3 or 6")
         bev_grid = BevGrid(tuple(grid.xbound), tuple(grid.ybound), tuple(grid.zbound))
         # Not persistent: the state dict stays loadable across input sizes (the official code's
         # frustum Parameter blocks that).

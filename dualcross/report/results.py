@@ -93,7 +93,9 @@ TABLE_ROWS = {
     "separate_tasks": {"direct_inference": "lss", "adversarial_learning": "vanilla_da", "lidar_teacher_al": "depth_supv_da"},
 }
 FPS_NOTE = "a timing, never a pipeline output: `python -m benchmarks.complexity` measures it on this machine"
-FROZEN_DEPTH_NOTE = "not implemented: needs a segmentation student on a frozen pretrained depth network"
+# the separate-tasks table's segmentation column: students on the frozen depth of depth_net
+SEPARATE_SEGMENTATION = {"direct_inference": "frozen_depth_lss", "adversarial_learning": "frozen_depth_da",
+                         "lidar_teacher_al": "frozen_depth_dualcross"}
 # day2night tables of method variants, rendered like the shift tables (rows: the mapping above)
 VARIANT_TABLES = ("depth_supervision", "teacher_supervision", "scale_fov")
 # tables with printed differences to their first row: (table id, the baseline row's paper method id)
@@ -116,7 +118,8 @@ METHOD_LABELS = {
     "dualcross_no_dp": "DualCross without L_dp", "dualcross_no_da": "DualCross without alignment",
     "dualcross_d1": "DualCross, final-layer alignment only", "dualcross_no_scale_fov": "DualCross, no scaling or FoV",
     "dualcross_no_fov": "DualCross, no FoV matching",
-    "bn_adapt": "BN adaptation only",
+    "bn_adapt": "BN adaptation only", "frozen_depth_lss": "Frozen depth, source only",
+    "frozen_depth_da": "Frozen depth + D1 + D2", "frozen_depth_dualcross": "Frozen depth + D1 + D2 + L_T",
     "target_supervised": "Target-supervised", "lidar_teacher_on_target": "LiDAR teacher on target",
 }
 MIXED_SHIFT = "boston2singapore"
@@ -502,8 +505,8 @@ def complexity_section(table: PaperTable, lookup: "Lookup", context: dict) -> Se
 
 
 def separate_tasks_section(table: PaperTable, lookup: "Lookup", context: dict) -> Section:
-    """Depth CEE on target val (lower is better) of the DA steps; the segmentation column needs a
-    student on a frozen depth network, not built."""
+    """The two tasks apart, on target val: depth CEE of the DA steps (lower is better), and
+    vehicle IoU of segmentation students lifting with a frozen pretrained depth network."""
     header = ("method", "Depth CEE: this pipeline", "Depth CEE: paper", "Segmentation vehicle IoU: this pipeline",
               "Segmentation vehicle IoU: paper")
     rows = []
@@ -512,13 +515,19 @@ def separate_tasks_section(table: PaperTable, lookup: "Lookup", context: dict) -
         agg = lookup.aggregate(table.shift, ours, "depth", "target_val", "depth_cee")
         cee = Cell(f"{agg['value']:.3f}" + ("" if agg["ci95"] is None else f" ± {agg['ci95']:.3f}"), "ours") if agg \
             else why_missing(ours, table.shift, context, lookup)
+        seg_method = SEPARATE_SEGMENTATION[row.method]
+        seg = format_mean(lookup.aggregate(table.shift, seg_method, "vehicle"))
+        seg_cell = Cell(seg, "ours") if seg else why_missing(seg_method, table.shift, context, lookup)
         paper_cee = row.value("depth_cee")
-        rows.append((Cell(f"{_row_label(row.label)} = `{ours}`"), cee,
+        rows.append((Cell(f"{_row_label(row.label)} = `{ours}`, `{seg_method}`"), cee,
                      Cell("—", "blank") if paper_cee is None else Cell(f"{paper_cee:.2f}", "paper"),
-                     Cell(FROZEN_DEPTH_NOTE, "not_implemented"), paper_cell(row.value("seg_iou"))))
-    intro = ("Depth cross-entropy against the LiDAR point-number distribution on target val, mean ± half-width of "
-             "the 95 % interval over the seeds (lower is better). In the paper's depth column the LiDAR-teacher "
-             "supervision is L_dp, so its third row is Depth-Supv DA here.")
+                     seg_cell, paper_cell(row.value("seg_iou"))))
+    intro = ("Target val, mean ± half-width of the 95 % interval over the seeds. Depth: cross-entropy against the "
+             "LiDAR point-number distribution (lower is better); in the paper's depth column the LiDAR-teacher "
+             "supervision is L_dp, so its third row is Depth-Supv DA here. Segmentation: vehicle IoU % of students "
+             "that lift with the depth of a pretrained depth network (`depth_net`: the camera encoder trained on "
+             "source with L_dp alone), frozen, so that the rows differ only after depth: source only, + D1 + D2, "
+             "+ D1 + D2 + L_T (here the LiDAR-teacher supervision is L_T). All three use the wide augmentation.")
     return Section(f"table-{table.id}", TITLES[table.id], (intro, Table(header, tuple(rows))))
 
 

@@ -187,8 +187,10 @@ class DivergenceError(FloatingPointError):
 def step_module(setup: RunSetup) -> nn.Module:
     """The module a step calls: StepModule, in DDP on several processes."""
     module = StepModule(setup.model, setup.teacher, setup.weights, setup.train.pos_weight, setup.distill)
-    # a detection run computes the segmentation logits that no loss reads
-    return distributed.wrap(module, setup.dist, find_unused=setup.train.alternate or setup.boxes is not None)
+    # a detection run computes the segmentation logits that no loss reads; depth_net's BEV decoder
+    # gets no gradient (no L_GT)
+    unused = setup.train.alternate or setup.boxes is not None or setup.weights.GT == 0
+    return distributed.wrap(module, setup.dist, find_unused=unused)
 
 
 def train_step(setup: RunSetup, optimizer: torch.optim.Optimizer, source: Batch,

@@ -28,7 +28,7 @@ and ``or`` are MonoDistill's three distillation terms (detection only, dualcross
 class Method:
     name: str
     kind: Literal["teacher", "student", "evaluate_only"]
-    network: Literal["student", "lidar_teacher", "input_fusion", "oft", "monolayout"]   # the role it trains
+    network: Literal["student", "lidar_teacher", "input_fusion", "oft", "monolayout", "frozen_depth"]  # its role
     terms: frozenset[str] = frozenset()      # subset of TERMS
     teacher: str | None = None               # the teacher method whose run it distils from
     wide_aug: bool = False                   # params.wide_aug.resize_lim instead of data.augment's
@@ -43,6 +43,9 @@ class Method:
     fov_match: bool | None = None            # False: no FoV matching on cross-dataset shifts for this
                                              # method (training and evaluation); None: data.fov_match
     detection_only: bool = False             # a detection baseline (stages train_det / evaluate_det only)
+    depth_net: str | None = None             # the teacher-stage method whose trained depth the network lifts
+                                             # with, frozen (network "frozen_depth": the separate-tasks table)
+    seg_loss: bool = True                    # False: no L_GT (depth_net, trained for depth alone)
     description: str = ""
 
     @property
@@ -58,9 +61,14 @@ class Method:
 
     def weights(self, params) -> dict[str, float]:
         """{"GT": 1, "T": lambda_T or 0, ...}: the paper's weight 1 on L_GT (the official README
-        used 0.1), the top-level lambda of every term the method uses, 0 for the others."""
-        return {"GT": 1.0, **{t: float(getattr(params, f"lambda_{t}")) if t in self.terms else 0.0
-                              for t in TERMS}}
+        used 0.1), the top-level lambda of every term the method uses, 0 for the others. A
+        teacher-stage method reads no lambda: its terms weigh 1 (depth_net's L_dp is its only
+        loss, and Adam does not see a constant factor on the only loss)."""
+        gt = 1.0 if self.seg_loss else 0.0
+        if self.kind == "teacher":
+            return {"GT": gt, **{t: 1.0 if t in self.terms else 0.0 for t in TERMS}}
+        return {"GT": gt, **{t: float(getattr(params, f"lambda_{t}")) if t in self.terms else 0.0
+                             for t in TERMS}}
 
     def param_keys(self) -> list[str]:
         """The dotted params keys a training stage of this method reads (for dvc.yaml ``params``);
@@ -69,7 +77,8 @@ class Method:
             return ["profile"]                               # only tags: it points at a teacher run
         keys = ["profile", "model", "train", "data", "grid", "labels.classes", "source.dataset",
                 "tracking"]
-        keys += [f"lambda_{t}" for t in TERMS if t in self.terms]
+        if self.kind != "teacher":
+            keys += [f"lambda_{t}" for t in TERMS if t in self.terms]
         return keys + (["wide_aug"] if self.wide_aug else [])
 
 
@@ -82,6 +91,10 @@ METHODS: dict[str, Method] = {m.name: m for m in (
     Method("input_fusion", "teacher", "input_fusion", wide_aug=True,
            description="Input-fusion teacher: LiDAR (x, y, z) painted into the pixels as three more "
                        "input channels; source only, L_GT only."),
+    Method("depth_net", "teacher", "student", frozenset({"dp"}), wide_aug=True, seg_loss=False,
+           description="Depth network: the camera student's encoder trained for depth alone (L_dp against the "
+                       "LiDAR distribution, no L_GT) on source; the frozen depth of the separate-tasks table's "
+                       "segmentation rows. Wide augmentation, as the students it serves."),
     Method("lss", "student", "student", description="LSS, source only, the data.augment scales."),
     Method("oft", "student", "oft",
            description="OFT (Roddick et al. 2018): image features averaged over each voxel's image footprint "
@@ -142,6 +155,19 @@ METHODS: dict[str, Method] = {m.name: m for m in (
            description="MonoDistill: the camera detector distils the LiDAR-input detector (the LiDAR teacher "
                        "with the detection head) by scene-level affinity (L_sf), object-level feature (L_of) "
                        "and object-level response (L_or) distillation on the BEV feature; source only"),
+    # The separate-tasks table's segmentation column (paper appendix): the depth is a pretrained
+    # depth network's (depth_net), frozen, so only what the network does after depth differs
+    # between the rows. All three use the wide augmentation (so they differ only in the named
+    # terms) and none is progressive (the table is day->night, which has no target phases).
+    Method("frozen_depth_lss", "student", "frozen_depth", depth_net="depth_net", wide_aug=True,
+           description="Separate tasks, direct inference: source-only segmentation on the frozen depth of "
+                       "depth_net (its own encoder gives only the context features)"),
+    Method("frozen_depth_da", "student", "frozen_depth", _DA, depth_net="depth_net", wide_aug=True,
+           description="Separate tasks, adversarial learning: frozen_depth_lss + D1 + D2"),
+    Method("frozen_depth_dualcross", "student", "frozen_depth", _DA | {"T"}, teacher="lidar_teacher",
+           depth_net="depth_net", wide_aug=True,
+           description="Separate tasks, LiDAR-teacher supervision + adversarial learning: frozen_depth_da + L_T "
+                       "(the teacher's BEV feature); no L_dp, the depth being frozen"),
     Method("bn_adapt", "student", "student", wide_aug=True, target_forward=True,
            description="Control: Wide-range Aug. + target batches through the network in train mode "
                        "(BatchNorm statistics adapt), no domain loss."),

@@ -40,7 +40,7 @@ def _field(term: str) -> str:
 
 @dataclass(frozen=True)
 class LossWeights:
-    """Weights of the terms; GT is 1 in every method (a field only so tests can isolate a term)."""
+    """Weights of the terms; GT is 1 in every method but depth_net (trained for depth alone)."""
 
     T: float
     dp: float
@@ -203,10 +203,13 @@ def source_parts(model: TrainedModel, teacher: LiftSplatNet | None, batch: Batch
     """Unweighted terms on a source batch: L_GT, and L_T, L_dp, the source halves of L_D1/L_D2
     where their weight is > 0."""
     output = model.network(batch)
-    if output.det is not None:
-        parts = {"L_GT": detection_gt_term(output, batch, model.network.box_weight)}
+    parts = {}
+    if weights.GT == 0:
+        pass                                # depth_net: trained for depth alone
+    elif output.det is not None:
+        parts["L_GT"] = detection_gt_term(output, batch, model.network.box_weight)
     else:
-        parts = {"L_GT": gt_term(output, batch, pos_weight)}
+        parts["L_GT"] = gt_term(output, batch, pos_weight)
     if weights.T > 0:
         assert teacher is not None, "lambda_T > 0 needs a teacher"
         parts["L_T"] = teacher_term(output, teacher, batch, distill)

@@ -147,6 +147,31 @@ def _load_teacher(method: Method, teacher_dir: Path | None, params: Params,
     return teacher, info
 
 
+def _load_depth_net(method: Method, depth_dir: Path | None, params: Params, seed: int, network) -> dict | None:
+    """Copy a depth_net run's camera encoders into a frozen_depth network's frozen depth encoders
+    (member k's into member k); the run info of the depth network, None for other methods."""
+    if method.depth_net is None:
+        return None
+    if depth_dir is None:
+        raise ValueError(f"method {method.name!r} lifts with the frozen depth of a {method.depth_net!r} run: "
+                         f"pass --depth-net")
+    depth, depth_params, info = load_network(depth_dir, current=params)
+    if info["method"] != method.depth_net:
+        raise ValueError(f"method {method.name!r} needs a {method.depth_net!r} run, but {depth_dir} holds a "
+                         f"{info['method']!r} run")
+    if info["seed"] != seed:
+        raise ValueError(f"the depth network in {depth_dir} was trained with seed {info['seed']}, this run has "
+                         f"seed {seed}: each seed lifts with its own depth network")
+    same = (depth_params.model, depth_params.grid.dbound, depth_params.data.final_dim) == \
+        (params.model, params.grid.dbound, params.data.final_dim)
+    if not same or len(depth.members) != len(network.members):
+        raise ValueError(f"the depth network in {depth_dir} was trained with another model, grid.dbound or "
+                         f"data.final_dim than params; retrain it (dvc repro teacher)")
+    for member, source in zip(network.members, depth.members):
+        member.depth_encoder.load_state_dict(source.encoder.state_dict(), strict=True)
+    return info
+
+
 def _phases(method: Method, manifest: dict, params: Params, cache_root: Path, focal, seed: int) -> list[Phase]:
     """One phase per target training set: the shift's phases then the full target when the method
     is progressive and the shift has phases, else the full target only."""
@@ -171,16 +196,18 @@ def _phases(method: Method, manifest: dict, params: Params, cache_root: Path, fo
 
 def run_fingerprint(trained: dict, method: Method, manifest: dict, cache_root: Path, seed: int,
                     teacher_info: dict | None, weights: dict[str, float], boxes: Path | None = None,
-                    target_cache: Path | None = None) -> str:
+                    target_cache: Path | None = None, depth_info: dict | None = None) -> str:
     """What a run trains on: its stage's params (``trained``, dualcross.stage_params.trained_params),
-    seed, scenes, the cache's content digest, the detection labels (``boxes``, a detection run) and
-    its teacher. A checkpoint resumes only under the same fingerprint."""
+    seed, scenes, the cache's content digest, the detection labels (``boxes``, a detection run), its
+    teacher and its frozen depth network. A checkpoint resumes only under the same fingerprint."""
     folders = {dataset_of(manifest["source"]), dataset_of(manifest["target"])}
     data = [cache_digest(Path(cache_root) / f) for f in sorted(folders)]
     if boxes is not None:
         data.append(hashlib.sha256(Path(boxes).read_bytes()).hexdigest())
     if target_cache is not None:            # the severity dial: target images of another world
         data.append(("target", cache_digest(Path(target_cache) / dataset_of(manifest["target"]))))
+    if depth_info is not None:              # the frozen depth network (separate-tasks table)
+        data.append(("depth_net", depth_info["fingerprint"], depth_info["steps"]))
     teacher = None if teacher_info is None else (teacher_info["fingerprint"], teacher_info["steps"])
     return fingerprint(method.name, seed, trained, manifest, data, teacher, weights)
 
@@ -189,14 +216,15 @@ def prepare(params: Params, method_name: str, shift: str, splits_dir: Path, cach
             out_dir: Path, teacher_dir: Path | None = None, weights: dict[str, float] | None = None,
             *, seed: int, dist: distributed.Dist = distributed.SINGLE, task: str = "segmentation",
             encoder: str | None = None, det_labels: Path | None = None,
-            target_cache: Path | None = None) -> tuple[RunSetup, dict]:
+            target_cache: Path | None = None, depth_dir: Path | None = None) -> tuple[RunSetup, dict]:
     """The RunSetup of a method on a shift with a training seed, and the run info to write when
     it ends. ``weights`` (from an objective file) replace ``method.weights(params)``; they must
     switch on the same terms. ``dist``: this process's place among several (dualcross.distributed).
     ``task`` "detection" trains the detection head on the BEV feature (L_GT from the boxes of the
     det_labels folder ``det_labels``); ``encoder`` replaces model.encoder (with_encoder).
     ``target_cache``: the cache the target batches come from when it is not ``cache_root`` (the
-    severity dial: the target domain rendered at another severity)."""
+    severity dial: the target domain rendered at another severity). ``depth_dir``: the depth_net
+    run a frozen_depth network lifts with."""
     method = get_method(method_name)
     if method.kind == "evaluate_only":
         raise ValueError(f"method {method.name!r} is not trained; see write_pointer_run")
@@ -221,6 +249,7 @@ def prepare(params: Params, method_name: str, shift: str, splits_dir: Path, cach
     np.random.seed(seed)
     random.seed(seed)
     network = make_network(params, method.network, task)
+    depth_info = _load_depth_net(method, None if depth_dir is None else Path(depth_dir), params, seed, network)
     model = TrainedModel(network, build_heads(network, params.model, loss_weights))
     boxes, boxes_file = None, None
     if task == "detection":
@@ -251,7 +280,7 @@ def prepare(params: Params, method_name: str, shift: str, splits_dir: Path, cach
     trained = trained_params(params, "train_det" if task == "detection"
                              else "teacher" if method.kind == "teacher" else "student")
     run_fp = run_fingerprint(trained, method, manifest, cache_root, seed, teacher_info, weights, boxes_file,
-                             target_cache)
+                             target_cache, depth_info)
     setup = RunSetup(model=model, teacher=teacher, weights=loss_weights, source=source, phases=phases,
                      batch_size=batch_size, train=params.train, seed=seed,
                      checkpoint=out_dir / CHECKPOINT, params=trained,
@@ -269,6 +298,8 @@ def prepare(params: Params, method_name: str, shift: str, splits_dir: Path, cach
             "device": runtime.device.type,
             "threads": runtime.threads, "processes": dist.world_size, "dataset": params.source.dataset,
             "classes": list(params.labels.classes)}
+    if depth_info is not None:
+        info["depth_net"] = os.path.relpath(Path(depth_dir).resolve(), out_dir.resolve())
     return setup, info
 
 
@@ -339,7 +370,8 @@ def execute(params: Params, method_name: str, shift: str, splits_dir: Path, cach
             teacher_dir: Path | None, stage: str, *, seed: int, resume: bool = True,
             stop_after: int | None = None, weights: dict[str, float] | None = None,
             losses: Path | None = None, train_metrics: Path | None = None, task: str = "segmentation",
-            encoder: str | None = None, det_labels: Path | None = None, target_cache: Path | None = None) -> dict:
+            encoder: str | None = None, det_labels: Path | None = None, target_cache: Path | None = None,
+            depth_dir: Path | None = None) -> dict:
     """Train (or, for an evaluate-only method, point at) a method's run folder, tracked as one
     MLflow run; returns the run info. The tracking store is opened before training. ``losses``
     (a plot file) and ``train_metrics`` are copies of the run folder's curve and summary."""
@@ -356,7 +388,7 @@ def execute(params: Params, method_name: str, shift: str, splits_dir: Path, cach
     try:
         setup, info = prepare(params, method.name, shift, splits_dir, cache_root, out_dir, teacher_dir, weights,
                               seed=seed, dist=dist, task=task, encoder=encoder, det_labels=det_labels,
-                              target_cache=target_cache)
+                              target_cache=target_cache, depth_dir=depth_dir)
         if not dist.is_main:                    # rank 0 writes every file and the MLflow run
             train(setup, _NoLog(), stop_after=stop_after, resume=resume)
             distributed.barrier(dist)
