@@ -148,7 +148,8 @@ def test_the_report_fills_the_segmentation_column():
     doc = build_tables(rs, {**context(["lss"]), "configured": [("day2night", m) for m in
                                                                 ("frozen_depth_lss", "frozen_depth_da",
                                                                  "frozen_depth_dualcross")]})
-    table = section(doc, "Depth estimation and segmentation apart").blocks[1]
+    intro, table = section(doc, "Depth estimation and segmentation apart").blocks
+    assert "profile `default`, dataset `synthetic`; seeds 0, 1, 2, n = 3" in intro
     rows = {r[0].text.split(" = ")[0]: r for r in table.rows}
     assert rows["Direct Inference"][3].text == "21.0 ± 2.5" and rows["Direct Inference"][4].text == "27.5"
     assert rows["Adversarial Learning, AL"][3].text == "24.0 ± 2.5"

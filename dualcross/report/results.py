@@ -522,7 +522,10 @@ def separate_tasks_section(table: PaperTable, lookup: "Lookup", context: dict) -
         rows.append((Cell(f"{_row_label(row.label)} = `{ours}`, `{seg_method}`"), cee,
                      Cell("—", "blank") if paper_cee is None else Cell(f"{paper_cee:.2f}", "paper"),
                      seg_cell, paper_cell(row.value("seg_iou"))))
-    intro = ("Target val, mean ± half-width of the 95 % interval over the seeds. Depth: cross-entropy against the "
+    methods = set(TABLE_ROWS[table.id].values()) | set(SEPARATE_SEGMENTATION.values())
+    provenance = _provenance([r for r in lookup_records(lookup) if r["method"] in methods], table.shift)
+    intro = (f"Target val, mean ± half-width of the 95 % interval over the seeds; {provenance}. Depth: "
+             "cross-entropy against the "
              "LiDAR point-number distribution (lower is better); in the paper's depth column the LiDAR-teacher "
              "supervision is L_dp, so its third row is Depth-Supv DA here. Segmentation: vehicle IoU % of students "
              "that lift with the depth of a pretrained depth network (`depth_net`: the camera encoder trained on "
