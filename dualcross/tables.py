@@ -246,6 +246,10 @@ def runs(tables: list[str], shifts: list[str], methods: list[str], seeds: list[i
     def suffix(sweeps: int) -> str:
         return "" if sweeps == 0 else f"-sweeps{sweeps}"
 
+    def run_dep(shift: str, needed: str | None, seed: int, sweeps: int) -> str:
+        """A teacher-stage run a student reads; a student without one repeats its split file."""
+        return f"data/teacher/{shift}-{needed}-{seed}{suffix(sweeps)}" if needed else f"data/splits/{shift}.json"
+
     def cache(sweeps: int) -> str:
         return "data/cache" if sweeps == 0 else f"data/cache-sweeps{sweeps}"
     caches = {f"sweeps{k}": {"nsweeps": k, "out": cache(k)} for k in sorted({k for _, _, k in ordered if k})}
@@ -262,12 +266,10 @@ def runs(tables: list[str], shifts: list[str], methods: list[str], seeds: list[i
     for shift, method, sweeps in ordered:
         for seed in seeds:
             key = f"{shift}-{method}-{seed}{suffix(sweeps)}"
-            needed = _teacher_of(method)
-            # the one teacher run the student reads; a student without one repeats its split file
-            dep = f"data/teacher/{shift}-{needed}-{seed}{suffix(sweeps)}" if needed else f"data/splits/{shift}.json"
             split = f"data/splits/{shift}.json"
-            depth = METHODS[method].depth_net       # the depth network a frozen_depth student lifts with
-            depth_dep = f"data/teacher/{shift}-{depth}-{seed}{suffix(sweeps)}" if depth else split
+            # its teacher, and the depth network a frozen_depth student lifts with
+            dep, depth_dep = (run_dep(shift, needed, seed, sweeps) for needed in (_teacher_of(method),
+                                                                                   METHODS[method].depth_net))
             # target_cache: where the target images come from (the main runs: the cache itself, and
             # the split file stands in as its dependency)
             student[key] = {"shift": shift, "method": method, "seed": seed, "teacher": dep, "depth_net": depth_dep,

@@ -25,28 +25,26 @@ from dualcross.train.run import execute, read_objective
 STUDENTS = sorted(name for name, m in METHODS.items() if m.kind != "teacher")
 
 
-def teacher_folder(args) -> Path | None:
-    method = get_method(args.method)
-    needed = method.teacher or method.evaluates
+def _run_folder(args, needed: str | None, given: str | None, flags: str) -> Path | None:
+    """The run folder of the ``needed`` teacher-stage method: ``given``, or ``<teachers>/<shift>-<needed>-<seed>``."""
     if needed is None:
         return None
-    if args.teacher:
-        return Path(args.teacher)
+    if given:
+        return Path(given)
     if args.teachers:
         return Path(args.teachers) / f"{args.shift}-{needed}-{args.seed}"
-    raise ValueError(f"method {method.name!r} needs its {needed!r} run: pass --teacher or --teachers")
+    raise ValueError(f"method {args.method!r} needs its {needed!r} run: pass {flags}")
+
+
+def teacher_folder(args) -> Path | None:
+    """The teacher run a method distils from or evaluates (``--teacher``, or from ``--teachers``)."""
+    method = get_method(args.method)
+    return _run_folder(args, method.teacher or method.evaluates, args.teacher, "--teacher or --teachers")
 
 
 def depth_folder(args) -> Path | None:
     """The depth_net run a frozen_depth method lifts with (``--depth-net``, or from ``--teachers``)."""
-    method = get_method(args.method)
-    if method.depth_net is None:
-        return None
-    if args.depth_net:
-        return Path(args.depth_net)
-    if args.teachers:
-        return Path(args.teachers) / f"{args.shift}-{method.depth_net}-{args.seed}"
-    raise ValueError(f"method {method.name!r} lifts with a {method.depth_net!r} run: pass --depth-net or --teachers")
+    return _run_folder(args, get_method(args.method).depth_net, args.depth_net, "--depth-net or --teachers")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -64,11 +64,9 @@ class Method:
         used 0.1), the top-level lambda of every term the method uses, 0 for the others. A
         teacher-stage method reads no lambda: its terms weigh 1 (depth_net's L_dp is its only
         loss, and Adam does not see a constant factor on the only loss)."""
-        gt = 1.0 if self.seg_loss else 0.0
-        if self.kind == "teacher":
-            return {"GT": gt, **{t: 1.0 if t in self.terms else 0.0 for t in TERMS}}
-        return {"GT": gt, **{t: float(getattr(params, f"lambda_{t}")) if t in self.terms else 0.0
-                             for t in TERMS}}
+        def weight(term: str) -> float:
+            return 1.0 if self.kind == "teacher" else float(getattr(params, f"lambda_{term}"))
+        return {"GT": 1.0 if self.seg_loss else 0.0, **{t: weight(t) if t in self.terms else 0.0 for t in TERMS}}
 
     def param_keys(self) -> list[str]:
         """The dotted params keys a training stage of this method reads (for dvc.yaml ``params``);

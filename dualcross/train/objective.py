@@ -204,12 +204,9 @@ def source_parts(model: TrainedModel, teacher: LiftSplatNet | None, batch: Batch
     where their weight is > 0."""
     output = model.network(batch)
     parts = {}
-    if weights.GT == 0:
-        pass                                # depth_net: trained for depth alone
-    elif output.det is not None:
-        parts["L_GT"] = detection_gt_term(output, batch, model.network.box_weight)
-    else:
-        parts["L_GT"] = gt_term(output, batch, pos_weight)
+    if weights.GT > 0:                      # 0: depth_net, trained for depth alone
+        parts["L_GT"] = (detection_gt_term(output, batch, model.network.box_weight) if output.det is not None
+                         else gt_term(output, batch, pos_weight))
     if weights.T > 0:
         assert teacher is not None, "lambda_T > 0 needs a teacher"
         parts["L_T"] = teacher_term(output, teacher, batch, distill)

@@ -122,19 +122,27 @@ def load_network(run_dir: Path, cache_geometry: bool = False,
     return network, params, info
 
 
+def _load_run_of(method: Method, needed: str, run_dir: Path, params: Params, seed: int,
+                 what: str) -> tuple[LiftSplatNet, Params, dict]:
+    """The network, params and info of the ``needed`` run in ``run_dir`` that ``method`` reads
+    (``what``: its teacher, its depth network); another method's run or another seed's is refused."""
+    network, run_params, info = load_network(run_dir, current=params)
+    if info["method"] != needed:
+        raise ValueError(f"method {method.name!r} needs a {needed!r} run, but {run_dir} holds a "
+                         f"{info['method']!r} run")
+    if info["seed"] != seed:
+        raise ValueError(f"the {what} in {run_dir} was trained with seed {info['seed']}, this run has "
+                         f"seed {seed}: each seed reads its own {what}")
+    return network, run_params, info
+
+
 def _load_teacher(method: Method, teacher_dir: Path | None, params: Params,
                   seed: int, task: str = "segmentation") -> tuple[LiftSplatNet | None, dict | None]:
     if method.teacher is None:
         return None, None
     if teacher_dir is None:
         raise ValueError(f"method {method.name!r} distils from a {method.teacher!r} run: pass --teacher")
-    teacher, teacher_params, info = load_network(teacher_dir, current=params)
-    if info["method"] != method.teacher:
-        raise ValueError(f"method {method.name!r} needs a {method.teacher!r} teacher, but {teacher_dir} "
-                         f"holds a {info['method']!r} run")
-    if info["seed"] != seed:
-        raise ValueError(f"the teacher in {teacher_dir} was trained with seed {info['seed']}, this run has "
-                         f"seed {seed}: each seed distils from its own teacher")
+    teacher, teacher_params, info = _load_run_of(method, method.teacher, teacher_dir, params, seed, "teacher")
     if info.get("task", "segmentation") != task:
         raise ValueError(f"a {task} run distils from a {task} teacher; {teacher_dir} holds a "
                          f"{info.get('task', 'segmentation')} run (stage {'train_det' if task == 'detection' else 'teacher'})")
@@ -155,13 +163,7 @@ def _load_depth_net(method: Method, depth_dir: Path | None, params: Params, seed
     if depth_dir is None:
         raise ValueError(f"method {method.name!r} lifts with the frozen depth of a {method.depth_net!r} run: "
                          f"pass --depth-net")
-    depth, depth_params, info = load_network(depth_dir, current=params)
-    if info["method"] != method.depth_net:
-        raise ValueError(f"method {method.name!r} needs a {method.depth_net!r} run, but {depth_dir} holds a "
-                         f"{info['method']!r} run")
-    if info["seed"] != seed:
-        raise ValueError(f"the depth network in {depth_dir} was trained with seed {info['seed']}, this run has "
-                         f"seed {seed}: each seed lifts with its own depth network")
+    depth, depth_params, info = _load_run_of(method, method.depth_net, depth_dir, params, seed, "depth network")
     same = (depth_params.model, depth_params.grid.dbound, depth_params.data.final_dim) == \
         (params.model, params.grid.dbound, params.data.final_dim)
     if not same or len(depth.members) != len(network.members):
