@@ -52,6 +52,7 @@ def _sync_bn_worker(rank: int, world: int, port: int, out: str) -> None:
     torch.save({"y": y.detach(), "dx": block.grad, "dw": bn.weight.grad, "db": bn.bias.grad,
                 "mean": bn.running_mean, "var": bn.running_var, "type": type(sync[0]).__name__},
                Path(out) / f"rank{rank}.pt")
+    td.barrier()            # neither rank tears gloo down while the other still uses it (a SIGABRT at exit)
     td.destroy_process_group()
 
 
