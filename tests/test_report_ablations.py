@@ -137,3 +137,27 @@ def test_the_density_section_figure_and_claim_c7(tmp_path):
     assert v["a"] == "dualcross@sweeps5" and v["b"] == "dualcross@sweeps1" and v["verdict"] == HOLDS
     unchosen = section(build_tables(rs, context(["dualcross"])), "LiDAR density").blocks[0]
     assert unchosen.startswith("Not chosen") and "tables=[main,lidar_density]" in unchosen
+
+
+def test_claim_c4_tests_both_halves_with_table_7s_rows_and_the_main_tables_proxy():
+    # Table 7 rows: on day→night depth supervision adds +3 and mid-layer alignment +5 on every seed,
+    # on dry→rain both add about nothing; the main tables' depth_supv_da/vanilla_da are not run
+    values = {("day2night", "dualcross"): [15.0, 16.0, 17.0], ("day2night", "dualcross_no_dp"): [12.0, 13.0, 14.0],
+              ("day2night", "dualcross_d1"): [10.0, 11.0, 12.0],
+              ("dry2rain", "dualcross"): [20.0, 21.0, 22.0], ("dry2rain", "dualcross_no_dp"): [19.9, 21.1, 22.0],
+              ("dry2rain", "dualcross_d1"): [20.2, 20.9, 21.8]}
+    c4 = {c["id"]: c for c in evaluate_claims(Lookup(records(values)), context(["dualcross"]))}["C4"]
+    parts = {c["part"].split(" (")[0]: c for c in c4["comparisons"]}
+    assert set(parts) == {"depth supervision", "mid-layer alignment", "depth supervision without the teacher"}
+    depth, mid = parts["depth supervision"], parts["mid-layer alignment"]
+    assert (depth["first"]["a"], depth["first"]["b"]) == ("dualcross", "dualcross_no_dp")
+    assert (mid["first"]["a"], mid["first"]["b"], mid["second"]["shift"]) == ("dualcross", "dualcross_d1", "dry2rain")
+    assert depth["mean"] == pytest.approx(3.0, abs=1e-3) and mid["mean"] == pytest.approx(5.0 - 0.0333, abs=1e-3)
+    assert depth["verdict"] == HOLDS and mid["verdict"] == HOLDS
+    assert parts["depth supervision without the teacher"]["verdict"] == NOT_RUN
+    assert c4["verdict"] == HOLDS and "left out of the verdict" in c4["note"]
+    # mid-layer alignment helping dry→rain more refutes the claim
+    values[("dry2rain", "dualcross_d1")] = [10.0, 10.5, 11.5]
+    c4 = {c["id"]: c for c in evaluate_claims(Lookup(records(values)), context(["dualcross"]))}["C4"]
+    assert c4["verdict"] == FAILS
+    assert {c["id"]: c for c in evaluate_claims(Lookup(records({})), context([]))}["C4"]["verdict"] == NOT_RUN

@@ -104,7 +104,7 @@ def evaluate_claims(lookup: Lookup, context: dict) -> list[dict]:
                    "paper_table": "Tables 1-3: day→night, dry→rain, Boston→Singapore, nuScenes→Lyft",
                    "comparisons": c1,
                    "verdict": combine([c["verdict"] for c in ran]),
-                   "note": "baselines without runs (MonoLayout, OFT until implemented) are left out of the verdict"
+                   "note": "baselines without runs (MonoLayout and OFT need tables: baselines) are left out of the verdict"
                    if len(ran) < len(c1) else None})
 
     c2 = []
@@ -129,15 +129,25 @@ def evaluate_claims(lookup: Lookup, context: dict) -> list[dict]:
                    "DA, depth supervision, LiDAR teacher", "paper_table": "Table 4: component ablation, day→night",
                    "comparisons": c3, "verdict": combine([c["verdict"] for c in c3])})
 
-    gains = [paired(lookup, shift, "vehicle", "depth_supv_da", "vanilla_da") for shift in ("day2night", "dry2rain")]
-    c4 = welch(*gains)
+    # Table 7's own rows (tables: different_domain_gaps) give both halves of the claim; the main
+    # tables' Depth-Supv DA - Vanilla DA (depth supervision without the teacher) is a third test
+    c4_parts = (("depth supervision (Table 7: LiDAR teacher feature + depth − LiDAR teacher feature)",
+                 "dualcross", "dualcross_no_dp"),
+                ("mid-layer alignment (Table 7: alignment at mid + final − at the final layer only)",
+                 "dualcross", "dualcross_d1"),
+                ("depth supervision without the teacher (Table 1: Depth-Supv DA − Vanilla DA)",
+                 "depth_supv_da", "vanilla_da"))
+    c4 = [{"part": f"{name}, on day→night minus on dry→rain",
+           **welch(*[paired(lookup, shift, "vehicle", a, b) for shift in ("day2night", "dry2rain")])}
+          for name, a, b in c4_parts]
+    ran = [c["verdict"] for c in c4 if c["verdict"] != NOT_RUN]
     claims.append({"id": "C4", "statement": "Depth supervision and mid-layer alignment help day→night more than "
                    "dry→rain (vehicle)", "paper_table": "Table 7: the designs on day→night against dry→rain",
-                   "comparisons": [{"part": "depth supervision: (Depth-Supv DA - Vanilla DA) on day→night minus on "
-                                    "dry→rain", **c4}],
-                   "verdict": c4["verdict"],
-                   "note": "only the depth-supervision half is tested; mid-layer alignment (final only vs mid + "
-                           "final) needs the alignment-place ablation, not run yet"})
+                   "comparisons": c4, "verdict": combine(ran),
+                   "note": "each part is the gain on day→night minus the gain on dry→rain (Welch's interval); "
+                           "parts not run are left out of the verdict (the Table 7 parts need tables: "
+                           "different_domain_gaps)" if len(ran) < len(c4) else
+                           "each part is the gain on day→night minus the gain on dry→rain (Welch's interval)"})
 
     c5 = [paired(lookup, "day2night", cls, "dualcross", f"dualcross_dp_{kind}") for kind in ("majority", "random", "softmax")
           for cls in classes_of("day2night")]
