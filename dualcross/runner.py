@@ -5,6 +5,10 @@ steps per hour than one 2-thread training (benchmarks/bench_step.py), and result
 bit-identical at a fixed thread count (dualcross.runtime), so this runner keeps ``jobs`` stages
 running at once. It does not replace DVC's bookkeeping, it drives it:
 
+0. When params.yaml changed, the ``params`` stage (a few seconds: it validates the file and
+   writes what each stage kind reads) runs first, before anything is planned, so that ``dvc
+   status`` then sees exactly which stages read a changed value (``-S lambda_T=0.5``: only the
+   students with a teacher term) and the time estimate counts only those.
 1. ``dvc status`` gives the stages that are out of date; with every stage downstream of them
    (their outputs will change) they are the stages to run, in DVC's own DAG order, regrouped
    chain by chain (:func:`chain_order`: seed 0 of the first shift, teachers to evaluations, then
@@ -178,24 +182,80 @@ def record_duration(log_dir: Path, stage: str, seconds: float) -> None:
 def estimate(todo: list[str], jobs: int, durations: dict[str, float]) -> tuple[float | None, int]:
     """(about how many seconds ``todo`` takes at ``jobs`` stages at once, how many of its stages
     have a measurement of their own or of their kind). A stage without either counts as the
-    median of all measured stages; with no measurement at all, None."""
+    median of its stage's measurements (any student, any evaluation: a method not run before on
+    this machine), else of all measured stages; with no measurement at all, None."""
     if not durations:
         return None, 0
     by_kind: dict[str, list[float]] = {}
+    by_stage: dict[str, list[float]] = {}
     for stage, seconds in durations.items():
         by_kind.setdefault(stage_kind(stage), []).append(seconds)
-    every = sorted(durations.values())
-    fallback = every[len(every) // 2]
+        by_stage.setdefault(stage.split("@")[0], []).append(seconds)
+
+    def median(values: list[float]) -> float:
+        return sorted(values)[len(values) // 2]
+    fallback = median(list(durations.values()))
     total, measured = 0.0, 0
     for stage in todo:
-        kind = sorted(by_kind.get(stage_kind(stage), []))
         if stage in durations:
             total, measured = total + durations[stage], measured + 1
-        elif kind:
-            total, measured = total + kind[len(kind) // 2], measured + 1
+        elif stage_kind(stage) in by_kind:
+            total, measured = total + median(by_kind[stage_kind(stage)]), measured + 1
         else:
-            total += fallback
+            total += median(by_stage.get(stage.split("@")[0], [fallback]))
     return total / max(1, jobs), measured
+
+
+def _kinds(stages: list[str]) -> str:
+    counts: dict[str, int] = {}
+    for s in stages:
+        counts[s.split("@")[0]] = counts.get(s.split("@")[0], 0) + 1
+    return ", ".join(f"{n} {k}" for k, n in counts.items())
+
+
+def plan_lines(todo: list[str], stale: set[str], jobs: int, durations: dict[str, float]) -> list[str]:
+    """What the runner prints before it starts: the stages to check or run; those out of date
+    themselves (they will run) with about how long they take; and the stages below them, which
+    run only if a stage they depend on comes out changed (a retrained model does; a re-run that
+    gives the same bytes does not), with the most they would add."""
+    own = [s for s in todo if s in stale]
+    below = [s for s in todo if s not in stale]
+    lines = [f"runner: {len(todo)} stages to check or run, {jobs} at a time: {_kinds(todo)}"]
+    seconds, measured = estimate(own, jobs, durations)
+    if seconds is None:
+        lines.append(f"runner: {len(own)} out of date themselves ({_kinds(own)}); no earlier stage timings on "
+                     "this machine yet to estimate the time from")
+    else:
+        lines.append(f"runner: {len(own)} out of date themselves ({_kinds(own)}): about {seconds / 60:.0f} min "
+                     f"at {jobs} at a time, from the durations of earlier runs on this machine ({measured} of "
+                     f"{len(own)} measured, by stage or by method)")
+    if below:
+        extra, _ = estimate(below, jobs, durations)
+        lines.append(f"runner: the other {len(below)} ({_kinds(below)}) run only if a stage they depend on comes "
+                     "out changed" + (f": up to about {extra / 60:.0f} min more" if extra is not None else ""))
+    return lines
+
+
+def _run_params_first(root: Path, env: dict) -> bool:
+    """Run the ``params`` stage alone (step 0 of the module docstring); False when it failed (its
+    log tail is printed: a params.yaml error names the key)."""
+    LOG_DIR.mkdir(parents=True, exist_ok=True)
+    print("runner: params.yaml changed: running the params stage first, so that the plan below sees which "
+          "stages read a changed value")
+    start = time.perf_counter()
+    with open(LOG_DIR / _log_name("params"), "w") as log:
+        code = subprocess.run([sys.executable, "-m", "dvc", "--wait-for-lock", "repro", "--single-item", "params"],
+                              stdout=log, stderr=subprocess.STDOUT, env=env).returncode
+    text = (LOG_DIR / _log_name("params")).read_text(errors="replace")
+    if code != 0:
+        tail = text.strip().splitlines()[-25:]
+        print("runner: the params stage failed; the end of its log:\n  " + "\n  ".join(tail), file=sys.stderr)
+        return False
+    took = time.perf_counter() - start
+    if "Running stage 'params'" in text:
+        record_duration(LOG_DIR, "params", took)
+        print(f"runner: params done in {took:.0f} s")
+    return True
 
 
 def run(root: Path, jobs: int, dry: bool = False) -> int:
@@ -211,25 +271,19 @@ def run(root: Path, jobs: int, dry: bool = False) -> int:
         except (TablesError, KeyError) as err:
             print(f"runner: params.yaml: {err}", file=sys.stderr)
             return 1
+    env = {**os.environ, "DVC_NO_ANALYTICS": "1", "MLFLOW_DISABLE_TELEMETRY": "true"}
     order, upstream = pipeline_graph(root)
     stale = stale_stages(root)
+    if "params" in stale and "params" in upstream:
+        if not _run_params_first(root, env):
+            return 1
+        stale = stale_stages(root)
     todo = chain_order(to_run(order, upstream, stale))
     if not todo:
         print("runner: data and pipelines are up to date")
         print(where_to_look(root))
         return 0
-    kinds: dict[str, int] = {}
-    for s in todo:
-        kinds[s.split("@")[0]] = kinds.get(s.split("@")[0], 0) + 1
-    print(f"runner: {len(todo)} stages to check or run, {jobs} at a time: "
-          + ", ".join(f"{n} {k}" for k, n in kinds.items()))
-    seconds, measured = estimate(todo, jobs, read_durations(root / LOG_DIR))
-    if seconds is None:
-        print("runner: no earlier stage timings on this machine yet to estimate the time from")
-    else:
-        print(f"runner: about {seconds / 60:.0f} min at {jobs} at a time, from the durations of earlier "
-              f"runs on this machine ({measured} of {len(todo)} stages measured, by stage or by method; "
-              f"an upper bound when stages come out unchanged and are skipped)")
+    print("\n".join(plan_lines(todo, stale, jobs, read_durations(root / LOG_DIR))))
     if dry:
         print("\n".join(todo))
         return 0
@@ -242,7 +296,6 @@ def run(root: Path, jobs: int, dry: bool = False) -> int:
     before = lock_outputs(root)
     failed: list[str] = []
     inside = set(todo)
-    env = {**os.environ, "DVC_NO_ANALYTICS": "1", "MLFLOW_DISABLE_TELEMETRY": "true"}
     bar = tqdm(total=len(todo), desc="runner", unit="stage", dynamic_ncols=True)
     began = time.perf_counter()
     while pending or running:
@@ -330,7 +383,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("-j", "--jobs", type=int, default=max(1, os.cpu_count() or 1),
                     help="stages at once (default: the CPU count, for 1-thread stages)")
-    ap.add_argument("--dry", action="store_true", help="list the stages that would run, run nothing")
+    ap.add_argument("--dry", action="store_true", help="print the plan and list the stages that would run; run nothing but the params stage "
+                         "(when params.yaml changed: it only validates the file and writes what each stage reads)")
     ap.add_argument("--root", default=".", help="the repository (default: the working directory)")
     args = ap.parse_args(argv)
     return run(Path(args.root).resolve(), max(1, args.jobs), args.dry)

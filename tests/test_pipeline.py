@@ -100,6 +100,28 @@ def test_second_repro_is_a_noop(pipeline):
     assert "up to date" in log
 
 
+def test_the_plan_of_a_lambda_edit_counts_only_the_students_that_read_it(pipeline):
+    """The runner runs the params stage before it plans, so a `lambda_T` edit is planned as the
+    students with a teacher term (dualcross: 2 shifts x 2 seeds), not the whole pipeline below params."""
+    root, env, _ = pipeline
+    text = (root / "params.yaml").read_text()
+    raw = yaml.safe_load(text)
+    raw["lambda_T"] = 0.5
+    (root / "params.yaml").write_text(yaml.safe_dump(raw, sort_keys=False))
+    try:
+        log = _run([sys.executable, "-m", "dualcross.runner", "-j", "2", "--dry"], root, env)
+        assert "running the params stage first" in log and "runner: params done" in log, log[-2000:]
+        own = re.search(r"runner: (\d+) out of date themselves \(([^)]*)\)", log)
+        assert own and own.group(2) == "4 student", log[-2000:]
+        assert re.search(r"the other \d+ \([^)]*evaluate[^)]*\) run only if", log), log[-2000:]
+        listed = log.split("run only if", 1)[1]
+        assert "student@day2night-dualcross-0" in listed and "student@day2night-lss-0" not in listed
+    finally:
+        (root / "params.yaml").write_text(text)
+    _run([sys.executable, "-m", "dvc", "repro", "params"], root, env)
+    assert "up to date" in _run([sys.executable, "-m", "dvc", "status"], root, env)
+
+
 def test_a_params_typo_fails_before_any_stage_and_deletes_nothing(pipeline):
     root, env, _ = pipeline
     before = sorted(p.name for p in (root / "data" / "world").iterdir())

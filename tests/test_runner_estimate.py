@@ -27,9 +27,10 @@ def test_the_estimate_uses_the_stage_then_its_method_then_the_median():
     todo = ["student@day2night-lss-0",            # its own: 100
             "student@dry2rain-lss-1",             # its method's: 100
             "student@dry2rain-dualcross-2",       # its method's: 200
-            "evaluate@dry2rain-lss-0"]            # nothing of its kind: the median of all, 100
+            "evaluate@dry2rain-lss-0",            # nothing of its stage: the median of all, 100
+            "student@day2night-oft-0"]            # no oft run: the median of the students, 200
     seconds, measured = estimate(todo, 2, known)
-    assert measured == 3 and seconds == pytest.approx((100 + 100 + 200 + 100) / 2)
+    assert measured == 3 and seconds == pytest.approx((100 + 100 + 200 + 100 + 200) / 2)
     assert estimate(todo, 2, {}) == (None, 0)
 
 
@@ -44,3 +45,24 @@ def test_the_runner_finishes_whole_chains_first_seed_by_seed_and_shift_by_shift(
                                 "teacher@a-lidar_teacher-1", "student@a-lss-1", "evaluate@a-lss-1",
                                 "sheets", "report"]
     assert sorted(chain_order(dag)) == sorted(dag)
+
+
+def test_the_plan_times_the_stages_out_of_date_themselves_and_bounds_the_ones_below():
+    from dualcross.runner import plan_lines
+    known = {"student@day2night-dualcross-0": 600.0, "student@day2night-lss-0": 200.0,
+             "evaluate@day2night-lss-0": 60.0, "report": 20.0}
+    todo = ["student@day2night-dualcross_dp_random-0", "student@day2night-lss-0", "evaluate@day2night-lss-0",
+            "evaluate@day2night-dualcross_dp_random-0", "report"]
+    stale = {"student@day2night-dualcross_dp_random-0", "evaluate@day2night-dualcross_dp_random-0", "report"}
+    lines = plan_lines(todo, stale, 2, known)
+    assert lines[0] == "runner: 5 stages to check or run, 2 at a time: 2 student, 2 evaluate, 1 report"
+    # the new method's student and evaluation: no record of their own or of their method -> the
+    # median of the students (600, 200: 600) and of the evaluations (60); the report its 20 s
+    # -> (600 + 60 + 20) / 2 s = 5.7 min
+    assert lines[1].startswith("runner: 3 out of date themselves (1 student, 1 evaluate, 1 report): about 6 min")
+    assert "1 of 3 measured" in lines[1]
+    # lss and its evaluation run only if their inputs change: (200 + 60) / 2 s at most
+    assert lines[2] == ("runner: the other 2 (1 student, 1 evaluate) run only if a stage they depend on comes out "
+                        "changed: up to about 2 min more")
+    assert len(plan_lines(todo[:1], {todo[0]}, 2, {})) == 2 and "no earlier stage timings" in plan_lines(
+        todo[:1], {todo[0]}, 2, {})[1]
