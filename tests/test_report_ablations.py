@@ -101,7 +101,7 @@ def test_variant_tables_and_their_claims():
     assert c6["verdict"] not in (HOLDS, NOT_RUN)                              # within noise: inconclusive
     unchosen = build_tables(rs, {**context(["dualcross"]), "tables": ["main"]})
     row = {r[0].text: r for r in section(unchosen, "Depth ground-truth signal").blocks[1].rows}["Random Selection"]
-    assert "not chosen" in row[1].text and "tables=[main,depth_supervision]" in row[1].text
+    assert row[1].text == "not chosen: table `depth_supervision`"
 
 
 def test_the_domain_gaps_table_differences_are_to_the_first_row_of_each_block():

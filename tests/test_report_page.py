@@ -131,12 +131,12 @@ def test_figures(runs):
 def test_tables_wording(runs):
     tables = (runs[0] / "tables.md").read_text()
     assert "tab:" not in tables
-    assert "not chosen: the table `separate_tasks` runs it: `python -m dualcross.tables exp-run -S 'tables=[main,separate_tasks]'`" in tables
-    assert "not chosen: the table `baselines` runs it: `python -m dualcross.tables exp-run -S 'tables=[main,baselines]'`" in tables
+    assert "not chosen: table `separate_tasks`" in tables and "not chosen: table `baselines`" in tables
+    # the command of a "not chosen" cell is said once, in the intro, with the tables chosen now
+    assert tables.count("python -m dualcross.tables exp-run -S 'tables=[main,<table>]'") == 1
     assert "Not configured: add `dry2rain` to `shifts` in params.yaml, then `dvc repro`" in tables
     # wide_aug is no method of these params, but a table that runs it on day2night would fill the cell
-    assert "not chosen: the table `ablation_modules` runs it: `python -m dualcross.tables exp-run -S " \
-           "'tables=[main,ablation_modules]'`" in tables
+    assert "not chosen: table `ablation_modules`" in tables
     assert "not configured: add `input_fusion_teacher` to `methods` in params.yaml, then `dvc repro`" in tables
     assert "not run yet: `dvc repro evaluate@day2night-bn_adapt-0 evaluate@day2night-bn_adapt-1`" in tables
     assert "n = 1 of 2, not run yet: `dvc repro evaluate@nuscenes2lyft-bn_adapt-1`" in tables

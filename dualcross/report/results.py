@@ -341,9 +341,8 @@ def why_missing(method: str, shift: str, context: dict, lookup: "Lookup | None" 
                   if shift in (runs.shifts if runs.shifts is not None else context["shifts"])
                   and method in (runs.methods if runs.methods is not None else context["methods"])]
         if owners:
-            chosen = ",".join(list(context.get("tables", ["main"])) + owners[:1])
-            return Cell(f"not chosen: the table `{owners[0]}` runs it: "
-                        f"`python -m dualcross.tables exp-run -S 'tables=[{chosen}]'`", "not_configured")
+            # the command is in the document's intro, once (a wide table would repeat it per cell)
+            return Cell(f"not chosen: table `{owners[0]}`", "not_configured")
         if shift not in context["shifts"]:
             return Cell(f"not configured: add `{shift}` to `shifts` in params.yaml, then `dvc repro`",
                         "not_configured")
@@ -534,6 +533,11 @@ def separate_tasks_section(table: PaperTable, lookup: "Lookup", context: dict) -
     return Section(f"table-{table.id}", TITLES[table.id], (intro, Table(header, tuple(rows))))
 
 
+def _with_table(context: dict, table: str) -> str:
+    """The tables chosen now and ``table``: the value of ``-S 'tables=[...]'`` that adds it."""
+    return ",".join(dict.fromkeys([*context.get("tables", ["main"]), table]))
+
+
 def density_section(lookup: "Lookup", context: dict) -> Section:
     """Target-val IoU against the number of aggregated LiDAR sweeps (table lidar_density): the
     numbers of the figure ``lidar-density.png``."""
@@ -541,7 +545,8 @@ def density_section(lookup: "Lookup", context: dict) -> Section:
     title = "LiDAR density: target-val IoU against aggregated sweeps, Day → Night — paper: figure"
     if not density:
         return Section("table-lidar_density", title, (
-            "Not chosen: `python -m dualcross.tables exp-run -S 'tables=[main,lidar_density]'` builds a cache per "
+            f"Not chosen: `python -m dualcross.tables exp-run -S 'tables=[{_with_table(context, 'lidar_density')}]'` "
+            "builds a cache per "
             "sweep count (1-5), its teachers and the four methods' students. The paper gives this ablation as a "
             "figure only, so there are no paper numbers to set beside ours.",))
     shift, sweeps = density["shift"], density["sweeps"]
@@ -603,9 +608,7 @@ def detection_section(table: PaperTable, lookup: "Lookup", context: dict) -> Sec
                              + " ".join(f"evaluate_det@{det_key(spec.shift, r, s)}" for s in missing) + "`")
                 cells.append(Cell(text, "ours"))
             elif not chosen:
-                cells.append(Cell(f"not chosen: `python -m dualcross.tables exp-run -S "
-                                  f"'tables=[{','.join(list(context.get('tables', ['main'])) + [table.id])}]'`",
-                                  "not_configured"))
+                cells.append(Cell(f"not chosen: table `{table.id}`", "not_configured"))
             else:
                 cells.append(Cell("not run yet: `dvc repro " + " ".join(f"evaluate_det@{det_key(spec.shift, r, s)}"
                                                                       for s in seeds) + "`", "not_run"))
@@ -649,7 +652,8 @@ def dial_section(lookup: "Lookup", context: dict) -> Section:
     dial = context.get("dial")
     if not dial:
         return Section("table-severity_dial", title, (
-            "Not chosen: `python -m dualcross.tables exp-run -S 'tables=[main,severity_dial]'` renders the target "
+            f"Not chosen: `python -m dualcross.tables exp-run -S 'tables=[{_with_table(context, 'severity_dial')}]'` "
+            "renders the target "
             "domain (night, rain) at severities 0, 0.25, 0.5 and 0.75, retrains the DA students on each and "
             "evaluates LSS, Vanilla DA and DualCross on each. No paper has these numbers.",))
     severities = sorted(set(dial["severities"]) | set(dial["main"].values()))
@@ -698,16 +702,22 @@ def gap_blocks(lookup: "Lookup", shift: str, classes: list[str], context: dict) 
     return (intro, Table(header, tuple(rows)))
 
 
-INTRO = (
-    "Every number under \"this pipeline\" comes from runs of this pipeline (`reports/results.json`, per "
-    "seed and aggregated); numbers under \"paper\" are transcribed once in `dualcross/report/paper_tables.yaml`. "
-    "The claims these numbers test are in `reports/claims.md`.",
-    "Empty cells of this pipeline say why and what fills them: **not implemented**: no such method in "
-    "`dualcross.train.methods` yet; **not configured**: the method or shift is not in `methods` / `shifts` of "
-    "params.yaml, add it and run `dvc repro`; **not chosen**: an ablation table's run, built when `tables` lists that table (the cell gives the command); **not run yet**: configured, but its evaluation's metrics file is "
-    "missing, the cell gives the `dvc repro evaluate@<shift>-<method>-<seed>` command. A \"—\" under \"paper\" "
-    "means the paper has no such row.",
-)
+def intro(context: dict) -> tuple[str, str]:
+    """The document's opening paragraphs: where the numbers come from and what an empty cell says;
+    the command of a "not chosen" cell is given here once, with the tables chosen now."""
+    chosen = ",".join(context.get("tables", ["main"]))
+    return (
+        "Every number under \"this pipeline\" comes from runs of this pipeline (`reports/results.json`, per "
+        "seed and aggregated); numbers under \"paper\" are transcribed once in `dualcross/report/paper_tables.yaml`. "
+        "The claims these numbers test are in `reports/claims.md`.",
+        "Empty cells of this pipeline say why and what fills them: **not implemented**: no such method in "
+        "`dualcross.train.methods` yet; **not configured**: the method or shift is not in `methods` / `shifts` of "
+        "params.yaml, add it and run `dvc repro`; **not chosen: table `<table>`**: an ablation table's run, "
+        "built when `tables` lists that table: `python -m dualcross.tables exp-run -S "
+        f"'tables=[{chosen},<table>]'`; **not run yet**: configured, but its evaluation's metrics file is "
+        "missing, the cell gives the `dvc repro evaluate@<shift>-<method>-<seed>` command. A \"—\" under \"paper\" "
+        "means the paper has no such row.",
+    )
 
 
 def build_tables(records: list[dict], context: dict) -> Document:
@@ -734,7 +744,7 @@ def build_tables(records: list[dict], context: dict) -> Document:
     sections.append(dial_section(lookup, context))
     for tid in DET_TITLES:
         sections.append(detection_section(tables[tid], lookup, context))
-    return Document("DualCross: this pipeline's numbers beside the paper's", INTRO, tuple(sections))
+    return Document("DualCross: this pipeline's numbers beside the paper's", intro(context), tuple(sections))
 
 
 def _md_cell(text: str) -> str:
