@@ -321,7 +321,11 @@ def _evaluate_main(network, params, info, run_dir, splits_dir, caches, out_dir, 
         classes = list(params.labels.classes)
         metrics: dict = {"shift": info["shift"], "method": info["method"], "profile": info["profile"],
                          "seed": seed, "dataset": info["dataset"], "classes": classes,
-                         "precision": runtime.precision, "params_m": count_parameters(network) / 1e6}
+                         "precision": runtime.precision, "params_m": count_parameters(network) / 1e6,
+                         # what the evaluated network was trained on, phase by phase (the report's
+                         # step counts: a progressive run walks the shift's target phases)
+                         "train_steps": info.get("steps"),
+                         "phases": [{"name": ph["name"], "steps": ph["steps"]} for ph in info.get("phases", [])]}
         split_metrics, datasets = _shard_metrics(network, manifest, caches, params, info, cfg, runtime, dist)
         metrics.update(split_metrics)
         target = datasets["target_val"]

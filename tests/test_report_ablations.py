@@ -161,3 +161,33 @@ def test_claim_c4_tests_both_halves_with_table_7s_rows_and_the_main_tables_proxy
     c4 = {c["id"]: c for c in evaluate_claims(Lookup(records(values)), context(["dualcross"]))}["C4"]
     assert c4["verdict"] == FAILS
     assert {c["id"]: c for c in evaluate_claims(Lookup(records({})), context([]))}["C4"]["verdict"] == NOT_RUN
+
+
+def test_the_mixed_domain_table_gives_each_rows_steps_per_target_phase():
+    from dualcross.report.results import records_from_metrics
+
+    def metrics(method, seed, phases, vehicle):
+        return {"shift": "boston2singapore", "method": method, "seed": seed, "profile": "default",
+                "dataset": "synthetic", "target_val": {"iou": {"vehicle": vehicle, "road": 0.5, "lane": 0.1}},
+                "train_steps": sum(n for _, n in phases),
+                "phases": [{"name": name, "steps": n} for name, n in phases]}
+    per_seed = []
+    for seed in SEEDS:
+        per_seed += records_from_metrics(metrics("vanilla_da", seed, [("singapore", 300)], 0.10 + 0.01 * seed))
+        per_seed += records_from_metrics(metrics("progressive_da", seed, [("singapore_day", 120), ("singapore", 180)],
+                                                 0.12 + 0.01 * seed))
+    steps = [r for r in per_seed if r["metric"] == "phase_steps" and r["method"] == "progressive_da" and r["seed"] == 0]
+    assert [(r["class"], r["value"], r["split"]) for r in steps] == [("0:singapore_day", 120, "train"),
+                                                                     ("1:singapore", 180, "train")]
+    doc = build_tables(per_seed + aggregate(per_seed), {**context(["lss", "vanilla_da", "progressive_da", "dualcross"]),
+                                                         "tables": ["mixed_domain"]})
+    sec = section(doc, "Mixed domain gap")
+    table = sec.blocks[1]
+    assert table.header[-1] == "training steps: this pipeline" and "progressive row walks" in sec.blocks[0]
+    rows = {r[0].text: r for r in table.rows}
+    assert rows["Progressive DA"][-1].text == "120 on singapore_day, then 180 on singapore"
+    assert rows["Vanilla DA"][-1].text == "300 on singapore" and rows["Vanilla DA"][1].text.startswith("11.0 ±")
+    assert rows["DualCross"][-1].text == "—"                                # no run, no schedule
+    # a metrics file written before the schedule was recorded gives no steps, and nothing breaks
+    old = records_from_metrics({k: v for k, v in metrics("lss", 0, [], 0.1).items() if k not in ("phases", "train_steps")})
+    assert all(r["metric"] != "phase_steps" for r in old)

@@ -52,6 +52,8 @@ def test_teacher_student_evaluate_and_oracle_stages(smoke_world, tmp_path, store
         assert set(metrics[split]["iou"]) == {"vehicle", "road", "lane"}
         assert {"iou_near", "iou_mid", "iou_far", "depth_cee", "samples"} <= set(metrics[split])
     assert metrics["params_m"] > 0 and "fps" not in metrics and "ms_per_sample" not in metrics   # no timing
+    # the schedule of the evaluated run (the report's steps column): one phase on the target here
+    assert metrics["train_steps"] == 4 and metrics["phases"] == [{"name": metrics["phases"][0]["name"], "steps": 4}]
     assert len(list((evals / "dualcross" / "pictures").glob("*.png"))) == 1
     oracle = json.loads((evals / "oracle" / "metrics.json").read_text())
     assert oracle["method"] == "lidar_teacher_on_target" and oracle["target_val"]["depth_cee"] is None

@@ -152,6 +152,12 @@ def records_from_metrics(metrics: dict) -> list[dict]:
                         "class": "depth", "split": split, "metric": "depth_cee", "value": round(part["depth_cee"], 4),
                         "seed": metrics.get("seed"), "profile": metrics.get("profile"),
                         "dataset": metrics.get("dataset")})
+    # the training schedule of the evaluated network: steps per phase, in order ("<k>:<phase>")
+    for k, phase in enumerate(metrics.get("phases") or []):
+        out.append({"table": metrics["shift"], "shift": metrics["shift"], "method": metrics["method"],
+                    "class": f"{k}:{phase['name']}", "split": "train", "metric": "phase_steps",
+                    "value": int(phase["steps"]), "seed": metrics.get("seed"), "profile": metrics.get("profile"),
+                    "dataset": metrics.get("dataset")})
     if metrics.get("params_m") is not None:         # the deployed network's size (BatchNorm folded)
         out.append({"table": metrics["shift"], "shift": metrics["shift"], "method": metrics["method"],
                     "class": "network", "split": "model", "metric": "params_m", "value": round(metrics["params_m"], 3),
@@ -392,9 +398,20 @@ def _row_label(label: str) -> str:
     return re.sub(r"\s*\(([^)]*)\)", r", \1", label)
 
 
+def schedule_text(lookup: "Lookup", shift: str, method: str) -> str | None:
+    """The training steps of a method's runs on a shift, phase by phase ("120 on singapore_day,
+    then 180 on singapore"), from the evaluations' metrics; None when they do not say."""
+    phases = sorted(((int(k[2].split(":", 1)[0]), k[2].split(":", 1)[1]), agg) for k, agg in lookup.agg.items()
+                    if k[:2] == (shift, method) and k[3:] == ("train", "phase_steps"))
+    if not phases:
+        return None
+    return ", then ".join(f"{agg['value']:g} on {name}" for (_, name), agg in phases)
+
+
 def table_section(table: PaperTable, lookup: "Lookup", records: list[dict], shift: str, context: dict,
-                  extra_rows: bool = True) -> Section:
-    """A paper table with this pipeline's columns beside the paper's."""
+                  extra_rows: bool = True, steps_column: bool = False) -> Section:
+    """A paper table with this pipeline's columns beside the paper's; ``steps_column`` adds each
+    row's training steps per target phase (the mixed-domain table: which rows are progressive)."""
     cols = [c for c in table.columns if c.metric == "iou"]
     title = TITLES.get(table.id, table.id)
     if shift not in context["shifts"] and not any(s == shift for s, _ in context.get("configured", ())):
@@ -407,6 +424,10 @@ def table_section(table: PaperTable, lookup: "Lookup", records: list[dict], shif
     intro = ("Target-val IoU %. Under \"this pipeline\": mean ± half-width of the 95 % interval over the seeds "
              f"(Student t); {_provenance(records, shift)}.")
     header = ("method",) + tuple(h for c in cols for h in (f"{c.label}: this pipeline", f"{c.label}: paper"))
+    if steps_column:
+        header += ("training steps: this pipeline",)
+        intro += (" The last column gives each row's training steps per target phase: a progressive row walks "
+                  "the shift's phases (params `train.phase_steps`), the others train on the full target.")
     mapping = TABLE_ROWS.get(table.id, {})
     rows = []
     for row in table.rows:
@@ -414,6 +435,9 @@ def table_section(table: PaperTable, lookup: "Lookup", records: list[dict], shif
         cells = [Cell(_row_label(row.label))]
         for c in cols:
             cells += [ours_cell(lookup, shift, ours_id, c.cls, context), paper_cell(row.value(c.id))]
+        if steps_column:
+            steps = schedule_text(lookup, shift, ours_id)
+            cells.append(Cell(steps, "ours") if steps else Cell("—", "blank"))
         rows.append(tuple(cells))
     if extra_rows:
         for method, label in EXTRA_ROWS.items():
@@ -733,7 +757,8 @@ def build_tables(records: list[dict], context: dict) -> Document:
             section = Section(section.id, section.title,
                               section.blocks + gap_blocks(lookup, tid, classes, context))
         sections.append(section)
-    sections.append(table_section(tables["mixed_domain"], lookup, records, MIXED_SHIFT, context, extra_rows=False))
+    sections.append(table_section(tables["mixed_domain"], lookup, records, MIXED_SHIFT, context, extra_rows=False,
+                                  steps_column=True))
     for tid in DIFF_TABLES:
         sections.append(diff_table_section(tables[tid], lookup, records, context))
     for tid in VARIANT_TABLES:
