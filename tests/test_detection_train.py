@@ -237,7 +237,7 @@ def test_report_renders_the_detection_tables():
     ms_rows = {r[0].text: r for r in ms.blocks[1].rows}
     assert ms_rows["Set2Set"][2].text.startswith("not run: Set2Set")
     assert ms_rows["DualCross-ResNet50"][1].text == "`dualcross_no_da`, resnet50 trunk"
-    assert "tables=[detection_msds,detection_ms]" in ms_rows["DualCross-ResNet50"][2].text
+    assert ms_rows["DualCross-ResNet50"][2].text == "not chosen: table `detection_ms`"
     errors = {r[0].text: r for r in msds.blocks[3].rows}
     assert errors["DualCross"][1].text == "0.50 ± 0.00" and errors["DualCross"][4].text == "—"   # mAVE: NaN
     assert "3D detection under modality + domain shift" in render_markdown(doc)
