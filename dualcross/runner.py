@@ -131,6 +131,17 @@ def _log_name(stage: str) -> str:
     return stage.replace("@", "__").replace("/", "_") + ".log"
 
 
+def _repro(stage: str, log, env: dict) -> subprocess.Popen:
+    """DVC checking and running one stage, its output into ``log``."""
+    return subprocess.Popen([sys.executable, "-m", "dvc", "--wait-for-lock", "repro", "--single-item", stage],
+                            stdout=log, stderr=subprocess.STDOUT, env=env)
+
+
+def _log_tail(stage: str, lines: int = 25) -> str:
+    tail = (LOG_DIR / _log_name(stage)).read_text(errors="replace").strip().splitlines()[-lines:]
+    return "\n  ".join(tail)
+
+
 # --------------------------------------------------------------------------------------------
 # How long a run will take: the durations of earlier stage runs on this machine
 # --------------------------------------------------------------------------------------------
@@ -207,10 +218,9 @@ def estimate(todo: list[str], jobs: int, durations: dict[str, float]) -> tuple[f
 
 
 def _kinds(stages: list[str]) -> str:
-    counts: dict[str, int] = {}
-    for s in stages:
-        counts[s.split("@")[0]] = counts.get(s.split("@")[0], 0) + 1
-    return ", ".join(f"{n} {k}" for k, n in counts.items())
+    """"2 student, 2 evaluate, 1 report": how many stages of each kind, in order of appearance."""
+    from collections import Counter
+    return ", ".join(f"{n} {k}" for k, n in Counter(s.split("@")[0] for s in stages).items())
 
 
 def plan_lines(todo: list[str], stale: set[str], jobs: int, durations: dict[str, float]) -> list[str]:
@@ -244,12 +254,10 @@ def _run_params_first(root: Path, env: dict) -> bool:
           "stages read a changed value")
     start = time.perf_counter()
     with open(LOG_DIR / _log_name("params"), "w") as log:
-        code = subprocess.run([sys.executable, "-m", "dvc", "--wait-for-lock", "repro", "--single-item", "params"],
-                              stdout=log, stderr=subprocess.STDOUT, env=env).returncode
+        code = _repro("params", log, env).wait()
     text = (LOG_DIR / _log_name("params")).read_text(errors="replace")
     if code != 0:
-        tail = text.strip().splitlines()[-25:]
-        print("runner: the params stage failed; the end of its log:\n  " + "\n  ".join(tail), file=sys.stderr)
+        print(f"runner: the params stage failed; the end of its log:\n  {_log_tail('params')}", file=sys.stderr)
         return False
     took = time.perf_counter() - start
     if "Running stage 'params'" in text:
@@ -312,8 +320,7 @@ def run(root: Path, jobs: int, dry: bool = False) -> int:
                         bar.update(1)
                         continue
                     log = open(LOG_DIR / _log_name(stage), "w")
-                    proc = subprocess.Popen([sys.executable, "-m", "dvc", "--wait-for-lock", "repro",
-                                             "--single-item", stage], stdout=log, stderr=subprocess.STDOUT, env=env)
+                    proc = _repro(stage, log, env)
                     running[stage] = (proc, time.perf_counter(), log)
                     pending.remove(stage)
         elif not running:
@@ -341,8 +348,7 @@ def run(root: Path, jobs: int, dry: bool = False) -> int:
     wall = time.perf_counter() - began
     if failed:
         for stage in failed:
-            tail = (LOG_DIR / _log_name(stage)).read_text(errors="replace").strip().splitlines()[-25:]
-            print(f"\nrunner: stage {stage} failed; the end of its log:\n  " + "\n  ".join(tail), file=sys.stderr)
+            print(f"\nrunner: stage {stage} failed; the end of its log:\n  {_log_tail(stage)}", file=sys.stderr)
         print(f"runner: {len(failed)} stage(s) failed, {len(done)} finished, {len(pending)} not started "
               f"({wall:.0f} s); fix the cause and run again: finished stages stay finished", file=sys.stderr)
         return 1
@@ -383,7 +389,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("-j", "--jobs", type=int, default=max(1, os.cpu_count() or 1),
                     help="stages at once (default: the CPU count, for 1-thread stages)")
-    ap.add_argument("--dry", action="store_true", help="print the plan and list the stages that would run; run nothing but the params stage "
+    ap.add_argument("--dry", action="store_true",
+                    help="print the plan and list the stages that would run; run nothing but the params stage "
                          "(when params.yaml changed: it only validates the file and writes what each stage reads)")
     ap.add_argument("--root", default=".", help="the repository (default: the working directory)")
     args = ap.parse_args(argv)

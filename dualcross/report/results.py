@@ -729,7 +729,6 @@ def gap_blocks(lookup: "Lookup", shift: str, classes: list[str], context: dict) 
 def intro(context: dict) -> tuple[str, str]:
     """The document's opening paragraphs: where the numbers come from and what an empty cell says;
     the command of a "not chosen" cell is given here once, with the tables chosen now."""
-    chosen = ",".join(context.get("tables", ["main"]))
     return (
         "Every number under \"this pipeline\" comes from runs of this pipeline (`reports/results.json`, per "
         "seed and aggregated); numbers under \"paper\" are transcribed once in `dualcross/report/paper_tables.yaml`. "
@@ -738,7 +737,7 @@ def intro(context: dict) -> tuple[str, str]:
         "`dualcross.train.methods` yet; **not configured**: the method or shift is not in `methods` / `shifts` of "
         "params.yaml, add it and run `dvc repro`; **not chosen: table `<table>`**: an ablation table's run, "
         "built when `tables` lists that table: `python -m dualcross.tables exp-run -S "
-        f"'tables=[{chosen},<table>]'`; **not run yet**: configured, but its evaluation's metrics file is "
+        f"'tables=[{_with_table(context, '<table>')}]'`; **not run yet**: configured, but its evaluation's metrics file is "
         "missing, the cell gives the `dvc repro evaluate@<shift>-<method>-<seed>` command. A \"—\" under \"paper\" "
         "means the paper has no such row.",
     )
