@@ -190,13 +190,14 @@ def record_duration(log_dir: Path, stage: str, seconds: float) -> None:
     os.replace(tmp, path)
 
 
-def estimate(todo: list[str], jobs: int, durations: dict[str, float]) -> tuple[float | None, int]:
-    """(about how many seconds ``todo`` takes at ``jobs`` stages at once, how many of its stages
-    have a measurement of their own or of their kind). A stage without either counts as the
-    median of its stage's measurements (any student, any evaluation: a method not run before on
-    this machine), else of all measured stages; with no measurement at all, None."""
-    if not durations:
-        return None, 0
+def estimate(todo: list[str], jobs: int,
+             durations: dict[str, float]) -> tuple[float | None, int, list[str]]:
+    """(about how many seconds the estimable stages of ``todo`` take at ``jobs`` stages at once,
+    how many of them have a measurement of their own or of their kind, the stages with nothing to
+    go on). A stage without either counts as the median of its stage's measurements (any student,
+    any evaluation: a method not run before on this machine). A stage whose stage name has never
+    run here (the first run on a new machine) is not guessed from other stages: a 15 s ``params``
+    stage says nothing about a 5 min training. Seconds are None when no stage is estimable."""
     by_kind: dict[str, list[float]] = {}
     by_stage: dict[str, list[float]] = {}
     for stage, seconds in durations.items():
@@ -205,16 +206,19 @@ def estimate(todo: list[str], jobs: int, durations: dict[str, float]) -> tuple[f
 
     def median(values: list[float]) -> float:
         return sorted(values)[len(values) // 2]
-    fallback = median(list(durations.values()))
-    total, measured = 0.0, 0
+    total, measured, unknown = 0.0, 0, []
     for stage in todo:
         if stage in durations:
             total, measured = total + durations[stage], measured + 1
         elif stage_kind(stage) in by_kind:
             total, measured = total + median(by_kind[stage_kind(stage)]), measured + 1
+        elif stage.split("@")[0] in by_stage:
+            total += median(by_stage[stage.split("@")[0]])
         else:
-            total += median(by_stage.get(stage.split("@")[0], [fallback]))
-    return total / max(1, jobs), measured
+            unknown.append(stage)
+    if len(unknown) == len(todo):
+        return None, 0, unknown
+    return total / max(1, jobs), measured, unknown
 
 
 def _kinds(stages: list[str]) -> str:
@@ -231,18 +235,22 @@ def plan_lines(todo: list[str], stale: set[str], jobs: int, durations: dict[str,
     own = [s for s in todo if s in stale]
     below = [s for s in todo if s not in stale]
     lines = [f"runner: {len(todo)} stages to check or run, {jobs} at a time: {_kinds(todo)}"]
-    seconds, measured = estimate(own, jobs, durations)
+    seconds, measured, unknown = estimate(own, jobs, durations)
     if seconds is None:
-        lines.append(f"runner: {len(own)} out of date themselves ({_kinds(own)}); no earlier stage timings on "
-                     "this machine yet to estimate the time from")
+        lines.append(f"runner: {len(own)} out of date themselves ({_kinds(own)}); no earlier timings of these "
+                     "stages on this machine yet to estimate the time from")
     else:
-        lines.append(f"runner: {len(own)} out of date themselves ({_kinds(own)}): about {seconds / 60:.0f} min "
-                     f"at {jobs} at a time, from the durations of earlier runs on this machine ({measured} of "
-                     f"{len(own)} measured, by stage or by method)")
+        line = (f"runner: {len(own)} out of date themselves ({_kinds(own)}): about {seconds / 60:.0f} min "
+                f"at {jobs} at a time, from the durations of earlier runs on this machine ({measured} of "
+                f"{len(own)} measured, by stage or by method")
+        if unknown:
+            line += f"; not counted: {len(unknown)} ({_kinds(unknown)}), never run on this machine"
+        lines.append(line + ")")
     if below:
-        extra, _ = estimate(below, jobs, durations)
+        extra, _, unknown = estimate(below, jobs, durations)
         lines.append(f"runner: the other {len(below)} ({_kinds(below)}) run only if a stage they depend on comes "
-                     "out changed" + (f": up to about {extra / 60:.0f} min more" if extra is not None else ""))
+                     "out changed" + (f": up to about {extra / 60:.0f} min more" if extra is not None else "")
+                     + (f" (not counting {len(unknown)} never run here)" if unknown and extra is not None else ""))
     return lines
 
 

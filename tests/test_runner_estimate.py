@@ -22,16 +22,29 @@ def test_durations_come_from_the_record_and_from_training_logs(tmp_path):
     assert read_durations(tmp_path) == {"student@day2night-lss-0": 95.0, "evaluate@day2night-lss-0": 31.0}
 
 
-def test_the_estimate_uses_the_stage_then_its_method_then_the_median():
+def test_the_estimate_uses_the_stage_then_its_method_then_the_median_of_its_stage():
     known = {"student@day2night-lss-0": 100.0, "student@day2night-dualcross-0": 200.0, "report": 10.0}
     todo = ["student@day2night-lss-0",            # its own: 100
             "student@dry2rain-lss-1",             # its method's: 100
             "student@dry2rain-dualcross-2",       # its method's: 200
-            "evaluate@dry2rain-lss-0",            # nothing of its stage: the median of all, 100
-            "student@day2night-oft-0"]            # no oft run: the median of the students, 200
-    seconds, measured = estimate(todo, 2, known)
-    assert measured == 3 and seconds == pytest.approx((100 + 100 + 200 + 100 + 200) / 2)
-    assert estimate(todo, 2, {}) == (None, 0)
+            "student@day2night-oft-0",            # no oft run: the median of the students, 200
+            "evaluate@dry2rain-lss-0"]            # no evaluation ever ran here: not guessed
+    seconds, measured, unknown = estimate(todo, 2, known)
+    assert measured == 3 and seconds == pytest.approx((100 + 100 + 200 + 200) / 2)
+    assert unknown == ["evaluate@dry2rain-lss-0"]
+    assert estimate(todo, 2, {}) == (None, 0, todo)
+
+
+def test_a_first_run_is_not_estimated_from_the_params_stage_alone():
+    # The runner runs `params` first and records its 15 s; on a fresh machine that is the only
+    # timing there is, and 245 trainings at 15 s each would be a wildly wrong plan.
+    from dualcross.runner import plan_lines
+    todo = ["world", "teacher@day2night-lidar_teacher-0", "student@day2night-lss-0", "report"]
+    lines = plan_lines(todo, set(todo), 2, {"params": 15.0})
+    assert "no earlier timings of these stages" in lines[1] and " min " not in lines[1]
+    lines = plan_lines(todo, set(todo), 2, {"params": 15.0, "world": 200.0})
+    assert "about 2 min" in lines[1] and "1 of 4 measured" in lines[1]
+    assert "not counted: 3 (1 teacher, 1 student, 1 report), never run on this machine" in lines[1]
 
 
 def test_the_runner_finishes_whole_chains_first_seed_by_seed_and_shift_by_shift():
@@ -64,5 +77,5 @@ def test_the_plan_times_the_stages_out_of_date_themselves_and_bounds_the_ones_be
     # lss and its evaluation run only if their inputs change: (200 + 60) / 2 s at most
     assert lines[2] == ("runner: the other 2 (1 student, 1 evaluate) run only if a stage they depend on comes out "
                         "changed: up to about 2 min more")
-    assert len(plan_lines(todo[:1], {todo[0]}, 2, {})) == 2 and "no earlier stage timings" in plan_lines(
+    assert len(plan_lines(todo[:1], {todo[0]}, 2, {})) == 2 and "no earlier timings" in plan_lines(
         todo[:1], {todo[0]}, 2, {})[1]
