@@ -26,6 +26,11 @@ running at once. It does not replace DVC's bookkeeping, it drives it:
 3. Each stage's output goes to ``.dvc/tmp/runner/<stage>.log``; a failure stops new stages from
    starting, lets the running ones finish, prints the failed stage's log tail and exits non-zero.
    Everything finished stays finished: the next run starts from there.
+4. Ctrl-C or SIGTERM stops the run cleanly: every running stage (DVC and its command, started in
+   a process group of its own) gets SIGINT, as a terminal's Ctrl-C would give it, and is killed
+   if it has not stopped within ``STOP_GRACE_S``; the runner then says what finished, what it
+   stopped and how to resume, and exits 130. A stage is never left running on its own after the
+   runner has gone (which a signal to the runner alone would otherwise do).
 
 The caching, ``dvc.lock`` and the MLflow records are exactly those of ``dvc repro`` (a second
 run, or a plain ``dvc repro``, finds nothing to do).
@@ -33,14 +38,17 @@ run, or a plain ``dvc repro``, finds nothing to do).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import re
+import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 LOG_DIR = Path(".dvc") / "tmp" / "runner"
+STOP_GRACE_S = 60.0         # after SIGINT, how long a stopping stage may take before it is killed
 
 
 def _dvc(*args: str, capture: bool = True) -> subprocess.CompletedProcess:
@@ -132,9 +140,39 @@ def _log_name(stage: str) -> str:
 
 
 def _repro(stage: str, log, env: dict) -> subprocess.Popen:
-    """DVC checking and running one stage, its output into ``log``."""
+    """DVC checking and running one stage, its output into ``log``, in a process group of its own
+    (so that :func:`stop_stages` reaches DVC and the stage's command together)."""
     return subprocess.Popen([sys.executable, "-m", "dvc", "--wait-for-lock", "repro", "--single-item", stage],
-                            stdout=log, stderr=subprocess.STDOUT, env=env)
+                            stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True)
+
+
+def stop_stages(procs: list[subprocess.Popen], grace_s: float = STOP_GRACE_S) -> list[int]:
+    """SIGINT to each running stage's process group (DVC, then its command, stop as on Ctrl-C), then
+    SIGKILL to the groups still alive after ``grace_s``; the exit codes."""
+    def signal_group(proc: subprocess.Popen, sig: int) -> None:
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            pass                                     # already gone
+    for proc in procs:
+        if proc.poll() is None:
+            signal_group(proc, signal.SIGINT)
+    deadline = time.monotonic() + grace_s
+    for proc in procs:
+        try:
+            proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            signal_group(proc, signal.SIGKILL)
+            proc.wait()
+    return [proc.returncode for proc in procs]
+
+
+class _Stop(Exception):
+    """SIGTERM, raised in the main loop as Ctrl-C is."""
+
+
+def _raise_stop(signum, frame):
+    raise _Stop()
 
 
 def _log_tail(stage: str, lines: int = 25) -> str:
@@ -262,7 +300,12 @@ def _run_params_first(root: Path, env: dict) -> bool:
           "stages read a changed value")
     start = time.perf_counter()
     with open(LOG_DIR / _log_name("params"), "w") as log:
-        code = _repro("params", log, env).wait()
+        proc = _repro("params", log, env)
+        try:
+            code = proc.wait()
+        except KeyboardInterrupt:
+            stop_stages([proc])
+            raise
     text = (LOG_DIR / _log_name("params")).read_text(errors="replace")
     if code != 0:
         print(f"runner: the params stage failed; the end of its log:\n  {_log_tail('params')}", file=sys.stderr)
@@ -304,66 +347,104 @@ def run(root: Path, jobs: int, dry: bool = False) -> int:
         print("\n".join(todo))
         return 0
     LOG_DIR.mkdir(parents=True, exist_ok=True)
-    pending = list(todo)
-    running: dict[str, tuple[subprocess.Popen, float, object]] = {}
-    done: set[str] = set()
-    changed: dict[str, bool] = {}                      # finished stage -> outputs changed
-    unstarted = 0
-    before = lock_outputs(root)
-    failed: list[str] = []
-    inside = set(todo)
-    bar = tqdm(total=len(todo), desc="runner", unit="stage", dynamic_ncols=True)
+    state = _Run(pending=list(todo), inside=set(todo), stale=stale, upstream=upstream,
+                 before=lock_outputs(root), jobs=jobs, env=env, root=root)
+    state.bar = tqdm(total=len(todo), desc="runner", unit="stage", dynamic_ncols=True)
     began = time.perf_counter()
-    while pending or running:
-        if not failed:
-            for stage in list(pending):
-                if len(running) >= jobs:
-                    break
-                if (upstream[stage] & inside) <= done:
-                    if not needs_start(stage, stale, upstream, inside, changed):
-                        pending.remove(stage)      # its inputs are what they were: up to date
-                        done.add(stage)
-                        changed[stage] = False
-                        unstarted += 1
-                        bar.update(1)
-                        continue
-                    log = open(LOG_DIR / _log_name(stage), "w")
-                    proc = _repro(stage, log, env)
-                    running[stage] = (proc, time.perf_counter(), log)
-                    pending.remove(stage)
-        elif not running:
-            break
-        time.sleep(0.5)
-        for stage, (proc, start, log) in list(running.items()):
+    previous_term = signal.signal(signal.SIGTERM, _raise_stop)
+    try:
+        state.loop()
+    except (KeyboardInterrupt, _Stop):
+        state.bar.close()
+        stopping = sorted(state.running)
+        print(f"\nrunner: interrupted; stopping {len(stopping)} running stage(s): {', '.join(stopping) or 'none'}",
+              file=sys.stderr)
+        stop_stages([proc for proc, _, _ in state.running.values()])
+        for _, _, log in state.running.values():
+            log.close()
+        print(f"runner: stopped after {time.perf_counter() - began:.0f} s: {len(state.done)} stage(s) finished, "
+              f"{len(stopping)} stopped, {len(state.pending)} not started. Run the same command again to go on: "
+              "finished stages stay finished and a stopped training resumes from its last checkpoint",
+              file=sys.stderr)
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous_term)
+    state.bar.close()
+    wall = time.perf_counter() - began
+    if state.failed:
+        for stage in state.failed:
+            print(f"\nrunner: stage {stage} failed; the end of its log:\n  {_log_tail(stage)}", file=sys.stderr)
+        print(f"runner: {len(state.failed)} stage(s) failed, {len(state.done)} finished, {len(state.pending)} not "
+              f"started ({wall:.0f} s); fix the cause and run again: finished stages stay finished", file=sys.stderr)
+        return 1
+    print(f"runner: {len(state.done)} stages checked or run in {wall:.0f} s ({wall / 60:.1f} min)"
+          + (f"; {state.unstarted} not started: their inputs came out unchanged" if state.unstarted else ""))
+    print(where_to_look(root))
+    return 0
+
+
+@dataclasses.dataclass
+class _Run:
+    """The state of :func:`run`'s main loop (kept outside the loop so that an interrupted run
+    still knows what is running)."""
+    pending: list[str]
+    inside: set[str]
+    stale: set[str]
+    upstream: dict[str, set[str]]
+    before: dict[str, tuple]
+    jobs: int
+    env: dict
+    root: Path
+    running: dict = dataclasses.field(default_factory=dict)   # stage -> (Popen, start, log)
+    done: set = dataclasses.field(default_factory=set)
+    changed: dict = dataclasses.field(default_factory=dict)   # finished stage -> outputs changed
+    failed: list = dataclasses.field(default_factory=list)
+    unstarted: int = 0
+    bar: object = None
+
+    def loop(self) -> None:
+        """Start stages as their upstream finishes (none after a failure); collect the finished."""
+        while self.pending or self.running:
+            if not self.failed:
+                self._start_ready()
+            elif not self.running:
+                break
+            time.sleep(0.5)
+            self._collect()
+
+    def _start_ready(self) -> None:
+        for stage in list(self.pending):
+            if len(self.running) >= self.jobs:
+                break
+            if (self.upstream[stage] & self.inside) <= self.done:
+                self.pending.remove(stage)
+                if not needs_start(stage, self.stale, self.upstream, self.inside, self.changed):
+                    self.done.add(stage)               # its inputs are what they were: up to date
+                    self.changed[stage] = False
+                    self.unstarted += 1
+                    self.bar.update(1)
+                    continue
+                log = open(LOG_DIR / _log_name(stage), "w")
+                self.running[stage] = (_repro(stage, log, self.env), time.perf_counter(), log)
+
+    def _collect(self) -> None:
+        for stage, (proc, start, log) in list(self.running.items()):
             if proc.poll() is None:
                 continue
             log.close()
-            del running[stage]
-            bar.update(1)
+            del self.running[stage]
+            self.bar.update(1)
             took = time.perf_counter() - start
-            text = (LOG_DIR / _log_name(stage)).read_text(errors="replace")
-            ran = f"Running stage '{stage}'" in text
+            ran = f"Running stage '{stage}'" in (LOG_DIR / _log_name(stage)).read_text(errors="replace")
             if proc.returncode != 0:
-                failed.append(stage)
-                bar.write(f"runner: {stage} FAILED after {took:.0f} s; log: {LOG_DIR / _log_name(stage)}")
+                self.failed.append(stage)
+                self.bar.write(f"runner: {stage} FAILED after {took:.0f} s; log: {LOG_DIR / _log_name(stage)}")
             else:
-                done.add(stage)
-                changed[stage] = lock_outputs(root).get(stage) != before.get(stage)
+                self.done.add(stage)
+                self.changed[stage] = lock_outputs(self.root).get(stage) != self.before.get(stage)
                 if ran:
-                    bar.write(f"runner: {stage} done in {took:.0f} s")
+                    self.bar.write(f"runner: {stage} done in {took:.0f} s")
                     record_duration(LOG_DIR, stage, took)
-    bar.close()
-    wall = time.perf_counter() - began
-    if failed:
-        for stage in failed:
-            print(f"\nrunner: stage {stage} failed; the end of its log:\n  {_log_tail(stage)}", file=sys.stderr)
-        print(f"runner: {len(failed)} stage(s) failed, {len(done)} finished, {len(pending)} not started "
-              f"({wall:.0f} s); fix the cause and run again: finished stages stay finished", file=sys.stderr)
-        return 1
-    print(f"runner: {len(done)} stages checked or run in {wall:.0f} s ({wall / 60:.1f} min)"
-          + (f"; {unstarted} not started: their inputs came out unchanged" if unstarted else ""))
-    print(where_to_look(root))
-    return 0
 
 
 def where_to_look(root: Path) -> str:
@@ -402,7 +483,11 @@ def main(argv: list[str] | None = None) -> int:
                          "(when params.yaml changed: it only validates the file and writes what each stage reads)")
     ap.add_argument("--root", default=".", help="the repository (default: the working directory)")
     args = ap.parse_args(argv)
-    return run(Path(args.root).resolve(), max(1, args.jobs), args.dry)
+    try:
+        return run(Path(args.root).resolve(), max(1, args.jobs), args.dry)
+    except KeyboardInterrupt:                    # before the main loop (which reports its own)
+        print("\nrunner: interrupted before any stage but params started; nothing else ran", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":
