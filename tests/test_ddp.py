@@ -125,7 +125,11 @@ def test_ddp_with_one_rank_is_bit_identical_to_the_plain_step(smoke_world, smoke
 
 def ddp_params(tmp_path: Path, source: Path, devices: int, eval_devices: int = 1) -> Path:
     raw = yaml.safe_load(source.read_text())
-    raw["profiles"]["smoke"]["train"].update(devices=devices, sync_batchnorm=True, checkpoint_every=100)
+    # fp32: the comparisons below are about the order of sums across processes. In bf16 a
+    # convolution over a batch of 1 (a rank's share) and of 2 rounds differently (3e-4 relative
+    # in L_GT at step 1 on an AVX512-BF16 CPU), which is the kernel's, not DDP's, difference.
+    raw["profiles"]["smoke"]["train"].update(devices=devices, sync_batchnorm=True, checkpoint_every=100,
+                                             precision="fp32")
     raw["profiles"]["smoke"]["eval"]["devices"] = eval_devices
     path = tmp_path / f"params-{devices}-{eval_devices}.yaml"
     path.write_text(yaml.safe_dump(raw, sort_keys=False))
