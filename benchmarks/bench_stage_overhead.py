@@ -12,9 +12,13 @@ project) when it is installed, else in pure Python. Measured side by side in one
 * parsing dvc.lock with ``YAML(typ="safe")``, pure Python against the C parser;
 * a whole ``dvc repro --single-item params --force`` in a clone of this repository (with this
   checkout's dvc.lock), DVC's parser forced to pure Python against the default, and the stage's
-  command alone (``python -m stages.params``), so the part that is DVC's shows.
+  command alone (``python -m stages.params``), so the part that is DVC's shows;
+* the lock update DVC makes after every stage (a round-trip parse and dump of the whole lock,
+  pure Python whatever the parser) at this lock's size and at the size ``tables: all`` gives
+  (``--all-stages``, 785: the lock's entries repeated under other names).
 
-It prints seconds (median of the repeats) and the ratios.
+It prints seconds (median of the repeats) and the ratios. DVC holds its repository lock while
+it reads and rewrites dvc.lock, so these parts of two stages run at once queue behind each other.
 """
 from __future__ import annotations
 
@@ -44,6 +48,30 @@ def parse_seconds(text: str, pure: bool) -> float:
     return time.perf_counter() - t0
 
 
+def lock_update_seconds(text: str) -> float:
+    """DVC's update of dvc.lock after a stage: round-trip parse, then dump (dvc.dvcfile.Lockfile)."""
+    import io
+    from dvc.utils.serialize._yaml import _dump, parse_yaml_for_update
+    t0 = time.perf_counter()
+    data = parse_yaml_for_update(text, "dvc.lock")
+    _dump(data, io.StringIO())
+    return time.perf_counter() - t0
+
+
+def scaled_lock(text: str, stages: int) -> str:
+    """dvc.lock with its stage entries repeated (renamed) up to ``stages`` entries."""
+    import copy
+    import yaml
+    lock = yaml.safe_load(text)
+    entries = list(lock["stages"].items())
+    out, k = {}, 0
+    while len(out) < stages:
+        name, entry = entries[k % len(entries)]
+        out[name if k < len(entries) else f"{name}-copy{k // len(entries)}"] = copy.deepcopy(entry)  # no aliases
+        k += 1
+    return yaml.safe_dump({"schema": lock.get("schema", "2.0"), "stages": out}, sort_keys=False)
+
+
 def timed(cmd: list[str], cwd: Path) -> float:
     # DVC runs the stage's `python -m ...` from PATH: this interpreter's, as in the project's venv.
     env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}"}
@@ -57,6 +85,7 @@ def timed(cmd: list[str], cwd: Path) -> float:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--all-stages", type=int, default=785, help="stages of `tables: all` (runner --dry)")
     args = ap.parse_args(argv)
     try:
         import _ruamel_yaml  # noqa: F401  (the C extension of ruamel.yaml.clib)
@@ -90,6 +119,16 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  the stage's command alone {c:.2f} s: DVC's part {p - c:.2f} s pure, {f - c:.2f} s with the C parser "
           f"({(p - f) / max(p - c, 1e-9):.0%} less)")
     print(f"  over 245 stages at 2 at a time: about {245 * (p - f) / 2 / 60:.0f} min less wall time")
+
+    import yaml
+    now = len(yaml.safe_load(lock)["stages"])
+    big = scaled_lock(lock, args.all_stages)
+    one = statistics.median(lock_update_seconds(lock) for _ in range(args.repeats))
+    many = statistics.median(lock_update_seconds(big) for _ in range(args.repeats))
+    print(f"lock update after a stage: {now} entries ({len(lock) / 1e6:.2f} MB) {one:5.2f} s;  "
+          f"{args.all_stages} entries ({len(big) / 1e6:.2f} MB) {many:5.2f} s   ratio {many / one:4.1f}x")
+    print(f"  queued behind DVC's repository lock: {now} stages x {one:.1f} s = {now * one / 60:.0f} min; "
+          f"{args.all_stages} stages x {many:.1f} s = {args.all_stages * many / 3600:.1f} h")
     return 0
 
 
