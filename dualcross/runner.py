@@ -128,6 +128,27 @@ def lock_outputs(root: Path) -> dict[str, tuple]:
     raise RuntimeError(f"runner: cannot read {path} (it stayed malformed for several seconds)")
 
 
+def prune_lock(root: Path, stages: set[str], dry: bool = False) -> list[str]:
+    """Drop the dvc.lock entries of stages that are no longer in the pipeline (a table, shift,
+    method or seed chosen before), and return their names. DVC keeps such entries for good
+    (treeverse/dvc#5293), and since it rewrites the whole lock after every stage while holding its
+    repository lock (benchmarks/bench_stage_overhead.py), each one slows every later stage: after
+    one run of ``tables: all`` the default would pay for 785 entries instead of 246. Git keeps the
+    old lock; a stage that comes back with the same inputs is restored from DVC's run cache
+    without running (an evaluation), or, for a training (persist outputs, which the run cache
+    leaves out), starts from the checkpoint still in its folder. ``dry``: only say which."""
+    path = root / "dvc.lock"
+    if not path.is_file():
+        return []
+    gone = sorted(name for name in lock_outputs(root) if name not in stages)
+    if gone and not dry:
+        from dvc.utils.serialize import modify_yaml   # DVC's own lock writer: its format, unchanged
+        with modify_yaml(str(path)) as data:
+            for name in gone:
+                data["stages"].pop(name, None)
+    return gone
+
+
 def needs_start(stage: str, stale: set[str], upstream: dict[str, set[str]], inside: set[str],
                 changed: dict[str, bool]) -> bool:
     """Whether a stage whose upstream stages have finished must be handed to DVC: it is out of
@@ -332,6 +353,11 @@ def run(root: Path, jobs: int, dry: bool = False) -> int:
             return 1
     env = {**os.environ, "DVC_NO_ANALYTICS": "1", "MLFLOW_DISABLE_TELEMETRY": "true"}
     order, upstream = pipeline_graph(root)
+    gone = prune_lock(root, set(order), dry)
+    if gone:
+        shown = ", ".join(gone[:5]) + (f", … ({len(gone) - 5} more)" if len(gone) > 5 else "")
+        print(f"runner: dvc.lock: {'would drop' if dry else 'dropped'} the entries of {len(gone)} stage(s) no longer "
+              f"in the pipeline: {shown} (DVC keeps them, and every entry slows each later stage's lock update)")
     stale = stale_stages(root)
     if "params" in stale and "params" in upstream:
         if not _run_params_first(root, env):

@@ -1,0 +1,70 @@
+"""The runner drops dvc.lock entries of stages that left the pipeline (DVC keeps them, and every
+entry slows each later stage's lock update), and nothing is lost when such a stage comes back."""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
+STAGE = """
+  {name}:
+    cmd: python -c "open('{name}.txt', 'w').write(open('src.txt').read() + '{name}')"
+    deps: [src.txt]
+    outs: [{name}.txt]
+"""
+
+
+def runner(repo: Path, env: dict, *args: str) -> str:
+    done = subprocess.run([sys.executable, "-m", "dualcross.runner", "-j", "1", "--root", str(repo), *args],
+                          cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stdout + done.stderr
+    return done.stdout
+
+
+def lock_stages(repo: Path) -> dict:
+    return yaml.safe_load((repo / "dvc.lock").read_text())["stages"]
+
+
+@pytest.mark.skipif(shutil.which("git") is None, reason="needs git")
+def test_entries_of_stages_that_left_the_pipeline_are_dropped_and_come_back_from_the_run_cache(tmp_path):
+    repo = tmp_path / "repo"
+    repo.mkdir()
+    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}",
+           "DVC_NO_ANALYTICS": "1", "GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@t",
+           "GIT_COMMITTER_NAME": "t", "GIT_COMMITTER_EMAIL": "t@t"}
+    both = "stages:" + STAGE.format(name="a") + STAGE.format(name="b")
+    (repo / "dvc.yaml").write_text(both)
+    (repo / "src.txt").write_text("src:")        # a stage without deps never uses DVC's run cache
+    for cmd in (["git", "init", "-q"], [sys.executable, "-m", "dvc", "init", "-q"]):
+        subprocess.run(cmd, cwd=repo, env=env, check=True, capture_output=True)
+    runner(repo, env)
+    assert set(lock_stages(repo)) == {"a", "b"}
+    entry_a = lock_stages(repo)["a"]
+
+    # b leaves the pipeline (a table no longer chosen): DVC alone keeps its entry for good
+    (repo / "dvc.yaml").write_text("stages:" + STAGE.format(name="a"))
+    subprocess.run([sys.executable, "-m", "dvc", "repro", "-q"], cwd=repo, env=env, check=True, capture_output=True)
+    assert set(lock_stages(repo)) == {"a", "b"}
+    out = runner(repo, env, "--dry")
+    assert "would drop the entries of 1 stage(s) no longer in the pipeline: b" in out
+    assert set(lock_stages(repo)) == {"a", "b"}                      # --dry changes nothing
+    out = runner(repo, env)
+    assert "dropped the entries of 1 stage(s) no longer in the pipeline: b" in out
+    assert lock_stages(repo) == {"a": entry_a}
+    assert "would drop" not in runner(repo, env, "--dry") and "dropped" not in runner(repo, env)
+
+    # b comes back: DVC's run cache restores it instead of running it again (an evaluation; a
+    # training's persist outputs are outside the run cache and it starts from its checkpoint)
+    (repo / "b.txt").unlink()
+    (repo / "dvc.yaml").write_text(both)
+    done = subprocess.run([sys.executable, "-m", "dvc", "repro", "b"], cwd=repo, env=env, capture_output=True,
+                          text=True, check=True)
+    assert "is cached - skipping run" in done.stdout + done.stderr
+    assert (repo / "b.txt").read_text() == "src:b" and set(lock_stages(repo)) == {"a", "b"}
