@@ -38,7 +38,6 @@ run, or a plain ``dvc repro``, finds nothing to do).
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import os
 import re
 import signal
@@ -373,104 +372,83 @@ def run(root: Path, jobs: int, dry: bool = False) -> int:
         print("\n".join(todo))
         return 0
     LOG_DIR.mkdir(parents=True, exist_ok=True)
-    state = _Run(pending=list(todo), inside=set(todo), stale=stale, upstream=upstream,
-                 before=lock_outputs(root), jobs=jobs, env=env, root=root)
-    state.bar = tqdm(total=len(todo), desc="runner", unit="stage", dynamic_ncols=True)
+    pending = list(todo)
+    running: dict[str, tuple[subprocess.Popen, float, object]] = {}
+    done: set[str] = set()
+    changed: dict[str, bool] = {}                      # finished stage -> outputs changed
+    unstarted = 0
+    before = lock_outputs(root)
+    failed: list[str] = []
+    inside = set(todo)
+    bar = tqdm(total=len(todo), desc="runner", unit="stage", dynamic_ncols=True)
     began = time.perf_counter()
     previous_term = signal.signal(signal.SIGTERM, _raise_stop)
     try:
-        state.loop()
+        while pending or running:
+            if not failed:
+                for stage in list(pending):
+                    if len(running) >= jobs:
+                        break
+                    if (upstream[stage] & inside) <= done:
+                        if not needs_start(stage, stale, upstream, inside, changed):
+                            pending.remove(stage)      # its inputs are what they were: up to date
+                            done.add(stage)
+                            changed[stage] = False
+                            unstarted += 1
+                            bar.update(1)
+                            continue
+                        log = open(LOG_DIR / _log_name(stage), "w")
+                        proc = _repro(stage, log, env)
+                        running[stage] = (proc, time.perf_counter(), log)
+                        pending.remove(stage)
+            elif not running:
+                break
+            time.sleep(0.5)
+            for stage, (proc, start, log) in list(running.items()):
+                if proc.poll() is None:
+                    continue
+                log.close()
+                del running[stage]
+                bar.update(1)
+                took = time.perf_counter() - start
+                text = (LOG_DIR / _log_name(stage)).read_text(errors="replace")
+                ran = f"Running stage '{stage}'" in text
+                if proc.returncode != 0:
+                    failed.append(stage)
+                    bar.write(f"runner: {stage} FAILED after {took:.0f} s; log: {LOG_DIR / _log_name(stage)}")
+                else:
+                    done.add(stage)
+                    changed[stage] = lock_outputs(root).get(stage) != before.get(stage)
+                    if ran:
+                        bar.write(f"runner: {stage} done in {took:.0f} s")
+                        record_duration(LOG_DIR, stage, took)
     except (KeyboardInterrupt, _Stop):
-        state.bar.close()
-        stopping = sorted(state.running)
+        bar.close()
+        stopping = sorted(running)
         print(f"\nrunner: interrupted; stopping {len(stopping)} running stage(s): {', '.join(stopping) or 'none'}",
               file=sys.stderr)
-        stop_stages([proc for proc, _, _ in state.running.values()])
-        for _, _, log in state.running.values():
+        stop_stages([proc for proc, _, _ in running.values()])
+        for _, _, log in running.values():
             log.close()
-        print(f"runner: stopped after {time.perf_counter() - began:.0f} s: {len(state.done)} stage(s) finished, "
-              f"{len(stopping)} stopped, {len(state.pending)} not started. Run the same command again to go on: "
+        print(f"runner: stopped after {time.perf_counter() - began:.0f} s: {len(done)} stage(s) finished, "
+              f"{len(stopping)} stopped, {len(pending)} not started. Run the same command again to go on: "
               "finished stages stay finished and a stopped training resumes from its last checkpoint",
               file=sys.stderr)
         return 130
     finally:
         signal.signal(signal.SIGTERM, previous_term)
-    state.bar.close()
+    bar.close()
     wall = time.perf_counter() - began
-    if state.failed:
-        for stage in state.failed:
+    if failed:
+        for stage in failed:
             print(f"\nrunner: stage {stage} failed; the end of its log:\n  {_log_tail(stage)}", file=sys.stderr)
-        print(f"runner: {len(state.failed)} stage(s) failed, {len(state.done)} finished, {len(state.pending)} not "
-              f"started ({wall:.0f} s); fix the cause and run again: finished stages stay finished", file=sys.stderr)
+        print(f"runner: {len(failed)} stage(s) failed, {len(done)} finished, {len(pending)} not started "
+              f"({wall:.0f} s); fix the cause and run again: finished stages stay finished", file=sys.stderr)
         return 1
-    print(f"runner: {len(state.done)} stages checked or run in {wall:.0f} s ({wall / 60:.1f} min)"
-          + (f"; {state.unstarted} not started: their inputs came out unchanged" if state.unstarted else ""))
+    print(f"runner: {len(done)} stages checked or run in {wall:.0f} s ({wall / 60:.1f} min)"
+          + (f"; {unstarted} not started: their inputs came out unchanged" if unstarted else ""))
     print(where_to_look(root))
     return 0
-
-
-@dataclasses.dataclass
-class _Run:
-    """The state of :func:`run`'s main loop (kept outside the loop so that an interrupted run
-    still knows what is running)."""
-    pending: list[str]
-    inside: set[str]
-    stale: set[str]
-    upstream: dict[str, set[str]]
-    before: dict[str, tuple]
-    jobs: int
-    env: dict
-    root: Path
-    running: dict = dataclasses.field(default_factory=dict)   # stage -> (Popen, start, log)
-    done: set = dataclasses.field(default_factory=set)
-    changed: dict = dataclasses.field(default_factory=dict)   # finished stage -> outputs changed
-    failed: list = dataclasses.field(default_factory=list)
-    unstarted: int = 0
-    bar: object = None
-
-    def loop(self) -> None:
-        """Start stages as their upstream finishes (none after a failure); collect the finished."""
-        while self.pending or self.running:
-            if not self.failed:
-                self._start_ready()
-            elif not self.running:
-                break
-            time.sleep(0.5)
-            self._collect()
-
-    def _start_ready(self) -> None:
-        for stage in list(self.pending):
-            if len(self.running) >= self.jobs:
-                break
-            if (self.upstream[stage] & self.inside) <= self.done:
-                self.pending.remove(stage)
-                if not needs_start(stage, self.stale, self.upstream, self.inside, self.changed):
-                    self.done.add(stage)               # its inputs are what they were: up to date
-                    self.changed[stage] = False
-                    self.unstarted += 1
-                    self.bar.update(1)
-                    continue
-                log = open(LOG_DIR / _log_name(stage), "w")
-                self.running[stage] = (_repro(stage, log, self.env), time.perf_counter(), log)
-
-    def _collect(self) -> None:
-        for stage, (proc, start, log) in list(self.running.items()):
-            if proc.poll() is None:
-                continue
-            log.close()
-            del self.running[stage]
-            self.bar.update(1)
-            took = time.perf_counter() - start
-            ran = f"Running stage '{stage}'" in (LOG_DIR / _log_name(stage)).read_text(errors="replace")
-            if proc.returncode != 0:
-                self.failed.append(stage)
-                self.bar.write(f"runner: {stage} FAILED after {took:.0f} s; log: {LOG_DIR / _log_name(stage)}")
-            else:
-                self.done.add(stage)
-                self.changed[stage] = lock_outputs(self.root).get(stage) != self.before.get(stage)
-                if ran:
-                    self.bar.write(f"runner: {stage} done in {took:.0f} s")
-                    record_duration(LOG_DIR, stage, took)
 
 
 def where_to_look(root: Path) -> str:

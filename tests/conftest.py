@@ -70,3 +70,28 @@ def smoke_teacher(smoke_world, tmp_path_factory) -> SmokeTeacher:
         else:
             os.environ["DUALCROSS_TRACKING"] = before
     return SmokeTeacher("boston2singapore", out)
+
+
+@dataclass
+class TinyDvcRepo:
+    path: Path
+    env: dict          # this interpreter's bin first on PATH (DVC runs `python ...`), git identity
+
+
+@pytest.fixture
+def tiny_dvc_repo(tmp_path) -> TinyDvcRepo:
+    """An empty git + DVC repository for runner tests (write dvc.yaml into it)."""
+    import os
+    import shutil
+    import subprocess
+    import sys
+    if shutil.which("git") is None:
+        pytest.skip("needs git")
+    repo = tmp_path / "repo"
+    repo.mkdir()
+    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}",
+           "DVC_NO_ANALYTICS": "1", "GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@t",
+           "GIT_COMMITTER_NAME": "t", "GIT_COMMITTER_EMAIL": "t@t"}
+    for cmd in (["git", "init", "-q"], [sys.executable, "-m", "dvc", "init", "-q"]):
+        subprocess.run(cmd, cwd=repo, env=env, check=True, capture_output=True)
+    return TinyDvcRepo(repo, env)

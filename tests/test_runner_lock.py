@@ -2,14 +2,10 @@
 entry slows each later stage's lock update), and nothing is lost when such a stage comes back."""
 from __future__ import annotations
 
-import os
-import shutil
 import subprocess
 import sys
-import textwrap
 from pathlib import Path
 
-import pytest
 import yaml
 
 REPO = Path(__file__).resolve().parents[1]
@@ -32,18 +28,11 @@ def lock_stages(repo: Path) -> dict:
     return yaml.safe_load((repo / "dvc.lock").read_text())["stages"]
 
 
-@pytest.mark.skipif(shutil.which("git") is None, reason="needs git")
-def test_entries_of_stages_that_left_the_pipeline_are_dropped_and_come_back_from_the_run_cache(tmp_path):
-    repo = tmp_path / "repo"
-    repo.mkdir()
-    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}",
-           "DVC_NO_ANALYTICS": "1", "GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@t",
-           "GIT_COMMITTER_NAME": "t", "GIT_COMMITTER_EMAIL": "t@t"}
+def test_entries_of_stages_that_left_the_pipeline_are_dropped_and_come_back_from_the_run_cache(tiny_dvc_repo):
+    repo, env = tiny_dvc_repo.path, tiny_dvc_repo.env
     both = "stages:" + STAGE.format(name="a") + STAGE.format(name="b")
     (repo / "dvc.yaml").write_text(both)
     (repo / "src.txt").write_text("src:")        # a stage without deps never uses DVC's run cache
-    for cmd in (["git", "init", "-q"], [sys.executable, "-m", "dvc", "init", "-q"]):
-        subprocess.run(cmd, cwd=repo, env=env, check=True, capture_output=True)
     runner(repo, env)
     assert set(lock_stages(repo)) == {"a", "b"}
     entry_a = lock_stages(repo)["a"]

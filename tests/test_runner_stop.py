@@ -3,15 +3,12 @@ command), says what finished and what it stopped, and leaves no process behind."
 from __future__ import annotations
 
 import os
-import shutil
 import signal
 import subprocess
 import sys
 import textwrap
 import time
 from pathlib import Path
-
-import pytest
 
 from dualcross.runner import stop_stages
 
@@ -61,13 +58,8 @@ def test_stop_stages_reaches_the_whole_group_and_kills_what_ignores_sigint(tmp_p
     assert wait_for(lambda: not alive(child), 10), "the stage's command outlived its stage"
 
 
-@pytest.mark.skipif(shutil.which("git") is None, reason="needs git")
-def test_a_signal_to_the_runner_stops_its_stages_and_says_how_to_go_on(tmp_path):
-    repo = tmp_path / "repo"
-    repo.mkdir()
-    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}",
-           "DVC_NO_ANALYTICS": "1", "GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@t",
-           "GIT_COMMITTER_NAME": "t", "GIT_COMMITTER_EMAIL": "t@t"}
+def test_a_signal_to_the_runner_stops_its_stages_and_says_how_to_go_on(tiny_dvc_repo):
+    repo, env = tiny_dvc_repo.path, tiny_dvc_repo.env
     slow = "import os, sys, time; open(sys.argv[1] + '.pid', 'w').write(str(os.getpid())); time.sleep(120)"
     (repo / "slow.py").write_text(slow + "\nopen(sys.argv[1], 'w').write('done')\n")
     (repo / "dvc.yaml").write_text(textwrap.dedent("""
@@ -84,8 +76,7 @@ def test_a_signal_to_the_runner_stops_its_stages_and_says_how_to_go_on(tmp_path)
             deps: [slow.py, quick.txt]
             outs: [b.txt]
     """))
-    for cmd in (["git", "init", "-q"], [sys.executable, "-m", "dvc", "init", "-q"],
-                ["git", "add", "-A"], ["git", "commit", "-qm", "init"]):
+    for cmd in (["git", "add", "-A"], ["git", "commit", "-qm", "init"]):
         subprocess.run(cmd, cwd=repo, env=env, check=True, capture_output=True)
     runner = subprocess.Popen([sys.executable, "-m", "dualcross.runner", "-j", "2", "--root", str(repo)],
                               cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
