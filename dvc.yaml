@@ -11,6 +11,16 @@
 # listed in runs.yaml (dualcross/tables.py); each student depends on the teacher runs it reads (its
 # teacher; a frozen-depth student also its depth network).
 #
+# The stages of the matrix live in one dvc.yaml per stage kind, each with its own dvc.lock:
+# pipelines/teacher, pipelines/student, pipelines/evaluate and pipelines/detection (this file keeps
+# the data stages and the report). After every stage DVC re-reads and rewrites the whole lock file
+# its stage is in, in pure Python and holding its repository lock, so that with one lock of a few
+# hundred entries this alone took seconds per stage, queued behind one another
+# (benchmarks/bench_stage_overhead.py); several smaller locks make each update cheaper. A stage
+# there is addressed with its file, as DVC prints it: `dvc repro
+# pipelines/evaluate/dvc.yaml:evaluate@day2night-lss-0`. `dvc repro` (no target) still builds
+# everything, since the report depends on all of it.
+#
 # Metrics (metrics/, reports/) and training curves (plots/) live outside the git-ignored data/
 # so that git versions them and `dvc exp show` / `dvc plots diff` compare revisions. No output
 # holds a time, an mtime or an absolute path, so a fresh clone's `dvc repro` gives the same
@@ -160,195 +170,6 @@ stages:
       - reports/world/contact_sheets
       - reports/world/world_stats.json:    # not a DVC metric: 150 columns of world statistics
           cache: false
-
-  teacher:
-    foreach: ${runs.teacher}        # <shift>-<kind>-<seed>: the teachers the chosen students need
-    do:
-      cmd: >-
-        python -m stages.launch --params params.yaml --section train -- stages.teacher --params params.yaml --splits data/splits --cache ${item.cache}
-        --shift ${item.shift} --method ${item.kind} --seed ${item.seed}
-        --out data/teacher/${key}
-        --losses plots/teacher/${key}.csv
-      deps:
-        - data/params/teacher.json
-        - stages/teacher.py
-        - stages/__init__.py
-        - stages/launch.py
-        - dualcross/distributed.py
-        - dualcross/stage_params.py
-        - dualcross/config.py
-        - dualcross/geometry.py
-        - dualcross/runtime.py
-        - dualcross/train
-        - dualcross/model
-        - dualcross/losses.py
-        - dualcross/data
-        - dualcross/tracking.py
-        - data/splits/${item.shift}.json
-        - ${item.cache}
-      outs:
-        # persist: a killed `dvc repro` resumes from the checkpoint (which carries a fingerprint)
-        - data/teacher/${key}:
-            persist: true
-        - plots/teacher/${key}.csv:   # the loss curve (report figures)
-            cache: false
-
-  student:
-    foreach: ${runs.student}        # <shift>-<method>-<seed>
-    do:
-      cmd: >-
-        python -m stages.launch --params params.yaml --section train -- stages.student --params params.yaml --splits data/splits --cache ${item.cache}
-        --shift ${item.shift} --method ${item.method} --seed ${item.seed}
-        --objective data/params/objective/${item.method}.json --teacher ${item.teacher}
-        --depth-net ${item.depth_net} --target-cache ${item.target_cache}
-        --out data/student/${key}
-        --losses plots/student/${key}.csv
-      deps:
-        - data/params/student.json
-        - data/params/objective/${item.method}.json
-        - stages/student.py
-        - stages/__init__.py
-        - stages/launch.py
-        - dualcross/distributed.py
-        - dualcross/stage_params.py
-        - dualcross/config.py
-        - dualcross/geometry.py
-        - dualcross/runtime.py
-        - dualcross/train
-        - dualcross/model
-        - dualcross/losses.py
-        - dualcross/data
-        - dualcross/tracking.py
-        - data/splits/${item.shift}.json
-        - ${item.cache}
-        - ${item.teacher}             # the teacher run it reads (or its split file again)
-        - ${item.depth_net}           # the frozen depth network it lifts with (or its split file again)
-        - ${item.target_dep}          # the severity dial's target cache (or its split file again)
-      outs:
-        - data/student/${key}:
-            persist: true
-        - plots/student/${key}.csv:   # the loss curve (report figures)
-            cache: false
-
-  evaluate:
-    foreach: ${runs.evaluate}       # <shift>-<method>-<seed>
-    do:
-      cmd: >-
-        python -m stages.launch --params params.yaml --section eval -- stages.evaluate --params params.yaml --splits data/splits --cache ${item.cache}
-        --model ${item.model} --target-cache ${item.target_cache}
-        --out data/eval/${key}
-        --metrics metrics/eval/${key}.json
-      deps:
-        - data/params/evaluate.json
-        - stages/evaluate.py
-        - stages/launch.py
-        - dualcross/distributed.py
-        - dualcross/stage_params.py
-        - dualcross/config.py
-        - dualcross/geometry.py
-        - dualcross/runtime.py
-        - dualcross/evaluate.py
-        - dualcross/train
-        - dualcross/tracking.py
-        - dualcross/model
-        - dualcross/data
-        - dualcross/viz.py
-        - data/splits/${item.shift}.json
-        - ${item.cache}
-        - ${item.model}               # the run it evaluates (the dial: a shared main run, or its own)
-        - ${item.target_dep}          # the severity dial's target cache (or its split file again)
-        - dualcross/serving.py
-      outs:
-        - data/eval/${key}/pictures
-        # the whole breakdown (near/mid/far, samples, depth CEE); the DVC metric is the report's
-        # metrics/headline.json, so that `dvc exp show` has a few dozen metric columns, not 3,756
-        - metrics/eval/${key}.json:
-            cache: false
-
-  # 3D detection (tables detection_msds, detection_ms): stages exist only when a detection table is
-  # chosen (runs.yaml's det_labels / train_det / evaluate_det are empty otherwise)
-  det_labels:
-    foreach: ${runs.det_labels}     # nuscenes: the boxes of every sample the manifests use
-    do:
-      cmd: python -m stages.det_labels --params params.yaml --world data/world --splits data/splits --out ${item.out}
-      deps:
-        - stages/det_labels.py
-        - dualcross/detection/labels.py
-        - dualcross/detection/classes.py
-        - dualcross/detection/model.py
-        - dualcross/data/devkit.py
-        - dualcross/data/sources.py
-        - dualcross/geometry.py
-        - data/world
-        - data/splits
-      outs:
-        - ${item.out}
-
-  train_det:
-    foreach: ${runs.train_det}      # <shift>-<method>[-<encoder>]-<seed>: LiDAR teacher detectors, camera detectors
-    do:
-      cmd: >-
-        python -m stages.launch --params params.yaml --section train -- stages.train_det --params params.yaml --splits data/splits --cache data/cache
-        --det-labels data/det_labels --shift ${item.shift} --method ${item.method} --seed ${item.seed}
-        --encoder ${item.encoder} --teacher ${item.teacher} --objective ${item.objective}
-        --out data/det/train/${key}
-        --losses plots/det/${key}.csv
-      deps:
-        - data/params/train_det.json
-        - ${item.objective}
-        - stages/train_det.py
-        - stages/__init__.py
-        - stages/launch.py
-        - dualcross/distributed.py
-        - dualcross/stage_params.py
-        - dualcross/config.py
-        - dualcross/geometry.py
-        - dualcross/runtime.py
-        - dualcross/train
-        - dualcross/model
-        - dualcross/detection
-        - dualcross/losses.py
-        - dualcross/data
-        - dualcross/tracking.py
-        - data/splits/${item.shift}.json
-        - data/cache
-        - data/det_labels
-        - ${item.teacher}             # the teacher detector it reads (or its split file again)
-      outs:
-        - data/det/train/${key}:
-            persist: true
-        - plots/det/${key}.csv:
-            cache: false
-
-  evaluate_det:
-    foreach: ${runs.evaluate_det}   # the camera detectors, scored by the devkit's DetectionEval
-    do:
-      cmd: >-
-        python -m stages.evaluate_det --params params.yaml --splits data/splits --cache data/cache --world data/world
-        --det-labels data/det_labels --model data/det/train/${key} --out data/eval/det/${key}
-        --metrics metrics/eval/det/${key}.json
-      deps:
-        - data/params/evaluate_det.json
-        - stages/evaluate_det.py
-        - dualcross/stage_params.py
-        - dualcross/config.py
-        - dualcross/geometry.py
-        - dualcross/runtime.py
-        - dualcross/evaluate.py
-        - dualcross/train
-        - dualcross/tracking.py
-        - dualcross/model
-        - dualcross/detection
-        - dualcross/data
-        - data/splits/${item.shift}.json
-        - data/cache
-        - data/world
-        - data/det_labels
-        - data/det/train/${key}
-      outs:
-        - data/eval/det/${key}            # submission, devkit summary, pictures (the report reads data/eval)
-        - metrics/eval/det/${key}.json:   # mAP, NDS, TP errors, per-class AP (report: the detection tables)
-            cache: false
 
   report:
     cmd: >-

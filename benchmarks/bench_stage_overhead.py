@@ -11,14 +11,21 @@ project) when it is installed, else in pure Python. Measured side by side in one
 
 * parsing dvc.lock with ``YAML(typ="safe")``, pure Python against the C parser;
 * a whole ``dvc repro --single-item params --force`` in a clone of this repository (with this
-  checkout's dvc.lock), DVC's parser forced to pure Python against the default, and the stage's
-  command alone (``python -m stages.params``), so the part that is DVC's shows;
-* the lock update DVC makes after every stage (a round-trip parse and dump of the whole lock,
-  pure Python whatever the parser) at this lock's size and at the size ``tables: all`` gives
-  (``--all-stages``, 785: the lock's entries repeated under other names).
+  checkout's lock files), DVC's parser forced to pure Python against the default; the same in a
+  second clone rewritten to the layout before (every stage in one dvc.yaml, every entry in one
+  dvc.lock, which the ``params`` stage then rewrites); and the stage's command alone (``python -m
+  stages.params``), so the part that is DVC's shows;
+* the lock update DVC makes after every stage (a round-trip parse and dump of the whole lock
+  file the stage is in, pure Python whatever the parser), for the layout of this repository (a
+  lock per stage kind: the root's, pipelines/teacher, student, evaluate, detection) against one
+  lock holding every entry (the layout before), at the default's size and at the size
+  ``tables: all`` gives (each kind's entries repeated under other names up to that kind's count
+  of runs, from dualcross.tables; 785 stages in all). Per layout it prints the update's seconds
+  for each file and the sum over every stage of a run: each stage pays the update of its own
+  file, at the file's full size (a re-run, or a fresh clone of a committed lock).
 
 It prints seconds (median of the repeats) and the ratios. DVC holds its repository lock while
-it reads and rewrites dvc.lock, so these parts of two stages run at once queue behind each other.
+it reads and rewrites a lock file, so these parts of two stages run at once queue behind each other.
 """
 from __future__ import annotations
 
@@ -72,6 +79,66 @@ def scaled_lock(text: str, stages: int) -> str:
     return yaml.safe_dump({"schema": lock.get("schema", "2.0"), "stages": out}, sort_keys=False)
 
 
+def lock_texts() -> dict[str, str]:
+    """{lock file: its text} of this checkout (LOCK_GLOBS of the runner), the root's first."""
+    from dualcross.runner import lock_files
+    return {str(path.relative_to(REPO)): path.read_text() for path in lock_files(REPO)}
+
+
+def kind_counts_of_all() -> dict[str, int]:
+    """{lock file: how many stages ``tables: all`` puts in it} (params.yaml with tables: all, and
+    the world's sweeps that table asks for)."""
+    import yaml
+    from dualcross.tables import STAGE_FILES, runs_of_params
+    raw = yaml.safe_load((REPO / "params.yaml").read_text())
+    raw["tables"], raw["world"]["sweeps_per_keyframe"] = ["all"], max(4, raw["world"]["sweeps_per_keyframe"])
+    runs = runs_of_params(raw)
+    kinds = {"teacher": "teacher", "student": "student", "evaluate": "evaluate", "det_labels": "det_labels",
+             "train_det": "train_det", "evaluate_det": "evaluate_det", "cache": "depth_gt_sweeps",
+             "world_severity": "world_severity", "cache_severity": "depth_gt_severity"}
+    counts: dict[str, int] = {}
+    for key, stage in kinds.items():
+        file = STAGE_FILES.get(stage, "dvc.yaml").replace("dvc.yaml", "dvc.lock")
+        counts[file] = counts.get(file, 0) + len(runs.get(key, {}))
+    root = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]
+    counts["dvc.lock"] += sum(1 for stage in root.values() if "foreach" not in stage)
+    return counts
+
+
+def merged_lock(texts: list[str]) -> str:
+    import yaml
+    stages: dict = {}
+    for text in texts:
+        stages.update(yaml.safe_load(text)["stages"])
+    return yaml.safe_dump({"schema": "2.0", "stages": stages}, sort_keys=False)
+
+
+def layout_seconds(locks: dict[str, tuple[str, int]], repeats: int) -> tuple[dict[str, float], float]:
+    """({lock file: seconds of one update}, the sum over every stage of its file's update);
+    ``locks``: {file: (its text, how many stages update it)}."""
+    each = {file: statistics.median(lock_update_seconds(text) for _ in range(repeats))
+            for file, (text, _) in locks.items()}
+    return each, sum(each[file] * n for file, (_, n) in locks.items())
+
+
+def one_file_layout(clone: Path) -> None:
+    """Rewrite a clone to the layout before pipelines/: every stage in the root dvc.yaml (without
+    the wdir that pointed back at the root), every lock entry in its dvc.lock."""
+    import yaml
+    root = yaml.safe_load((clone / "dvc.yaml").read_text())
+    texts = [(clone / "dvc.lock").read_text()] if (clone / "dvc.lock").is_file() else []
+    for sub in sorted((clone / "pipelines").glob("*/dvc.yaml")):
+        for name, stage in yaml.safe_load(sub.read_text())["stages"].items():
+            stage["do"].pop("wdir", None)
+            root["stages"][name] = stage
+        if (sub.parent / "dvc.lock").is_file():
+            texts.append((sub.parent / "dvc.lock").read_text())
+    shutil.rmtree(clone / "pipelines")
+    (clone / "dvc.yaml").write_text(yaml.safe_dump(root, sort_keys=False, width=200))
+    if texts:
+        (clone / "dvc.lock").write_text(merged_lock(texts))
+
+
 def timed(cmd: list[str], cwd: Path) -> float:
     # DVC runs the stage's `python -m ...` from PATH: this interpreter's, as in the project's venv.
     env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}"}
@@ -85,14 +152,15 @@ def timed(cmd: list[str], cwd: Path) -> float:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--all-stages", type=int, default=785, help="stages of `tables: all` (runner --dry)")
     args = ap.parse_args(argv)
     try:
         import _ruamel_yaml  # noqa: F401  (the C extension of ruamel.yaml.clib)
     except ImportError:
         raise SystemExit("bench_stage_overhead: ruamel.yaml.clib is not installed; run scripts/install.sh")
-    lock = (REPO / "dvc.lock").read_text()
-    print(f"dvc.lock: {len(lock) / 1e6:.2f} MB, {lock.count(chr(10))} lines; {args.repeats} repeats, alternating")
+    texts = lock_texts()
+    lock = merged_lock(list(texts.values()))           # every entry in one file: the layout before
+    print(f"lock files: {', '.join(texts)}; every entry in one: {len(lock) / 1e6:.2f} MB, "
+          f"{lock.count(chr(10))} lines; {args.repeats} repeats, alternating")
 
     pure, fast = [], []
     for _ in range(args.repeats):
@@ -102,33 +170,55 @@ def main(argv: list[str] | None = None) -> int:
     print(f"parse dvc.lock (safe):  pure Python {p:6.2f} s   C parser {f:6.2f} s   ratio {p / f:4.1f}x")
 
     with tempfile.TemporaryDirectory(prefix="dualcross-bench-") as tmp:
-        clone = Path(tmp) / "repo"
-        subprocess.run(["git", "clone", "--quiet", str(REPO), str(clone)], check=True)
-        shutil.copy(REPO / "dvc.lock", clone / "dvc.lock")
+        clones = {}
+        for name in ("split", "one"):
+            clone = clones[name] = Path(tmp) / name
+            subprocess.run(["git", "clone", "--quiet", str(REPO), str(clone)], check=True)
+            for file in texts:                   # this checkout's locks (a clone has the committed ones)
+                shutil.copy(REPO / file, clone / file)
+        one_file_layout(clones["one"])
         stage = [sys.executable, "-m", "stages.params", "--params", "params.yaml", "--runs", "runs.yaml",
                  "--out", "data/params"]
         repro = ["repro", "--single-item", "params", "--force", "--quiet"]
-        timed([sys.executable, "-c", FAST_DVC, *repro], clone)          # warm the caches once
-        runs: dict[str, list[float]] = {"pure": [], "c": [], "cmd": []}
+        for clone in clones.values():
+            timed([sys.executable, "-c", FAST_DVC, *repro], clone)      # warm the caches once
+        runs: dict[str, list[float]] = {"pure": [], "c": [], "one": [], "cmd": []}
         for _ in range(args.repeats):
-            runs["pure"].append(timed([sys.executable, "-c", PURE_DVC, *repro], clone))
-            runs["c"].append(timed([sys.executable, "-c", FAST_DVC, *repro], clone))
-            runs["cmd"].append(timed(stage, clone))
-    p, f, c = (statistics.median(runs[k]) for k in ("pure", "c", "cmd"))
+            runs["pure"].append(timed([sys.executable, "-c", PURE_DVC, *repro], clones["split"]))
+            runs["c"].append(timed([sys.executable, "-c", FAST_DVC, *repro], clones["split"]))
+            runs["one"].append(timed([sys.executable, "-c", FAST_DVC, *repro], clones["one"]))
+            runs["cmd"].append(timed(stage, clones["split"]))
+    p, f, o, c = (statistics.median(runs[k]) for k in ("pure", "c", "one", "cmd"))
     print(f"dvc repro params:       pure Python {p:6.2f} s   C parser {f:6.2f} s   ratio {p / f:4.1f}x")
     print(f"  the stage's command alone {c:.2f} s: DVC's part {p - c:.2f} s pure, {f - c:.2f} s with the C parser "
           f"({(p - f) / max(p - c, 1e-9):.0%} less)")
-    print(f"  over 245 stages at 2 at a time: about {245 * (p - f) / 2 / 60:.0f} min less wall time")
+    print(f"  every stage in one dvc.yaml and one dvc.lock (the layout before): {o:6.2f} s, DVC's part {o - c:.2f} s; "
+          f"ratio {(o - c) / max(f - c, 1e-9):4.1f}x")
 
     import yaml
-    now = len(yaml.safe_load(lock)["stages"])
-    big = scaled_lock(lock, args.all_stages)
-    one = statistics.median(lock_update_seconds(lock) for _ in range(args.repeats))
-    many = statistics.median(lock_update_seconds(big) for _ in range(args.repeats))
-    print(f"lock update after a stage: {now} entries ({len(lock) / 1e6:.2f} MB) {one:5.2f} s;  "
-          f"{args.all_stages} entries ({len(big) / 1e6:.2f} MB) {many:5.2f} s   ratio {many / one:4.1f}x")
-    print(f"  queued behind DVC's repository lock: {now} stages x {one:.1f} s = {now * one / 60:.0f} min; "
-          f"{args.all_stages} stages x {many:.1f} s = {args.all_stages * many / 3600:.1f} h")
+
+    def entries(text: str) -> int:
+        return len(yaml.safe_load(text)["stages"])
+    counts_all = kind_counts_of_all()
+    total_all = sum(counts_all.values())
+    for label, split in (
+            ("default (this checkout's locks)", {f: (text, entries(text)) for f, text in texts.items()}),
+            (f"tables: all ({total_all} stages)",
+             {f: (scaled_lock(texts[f], n), n) for f, n in counts_all.items() if n and f in texts})):
+        stages = sum(n for _, n in split.values())
+        single = {"one dvc.lock": (scaled_lock(lock, stages), stages)}
+        split_each, split_sum = layout_seconds(split, args.repeats)
+        single_each, single_sum = layout_seconds(single, args.repeats)
+        print(f"lock updates, {label}:")
+        print(f"  one lock, {stages} entries: {single_each['one dvc.lock']:5.2f} s per stage, "
+              f"{single_sum / 60:5.1f} min over the run")
+        print("  a lock per stage kind: " + ", ".join(
+            f"{f} {split[f][1]} entries {s:.2f} s" for f, s in split_each.items()))
+        print(f"    {split_sum / 60:5.1f} min over the run   ratio {single_sum / max(split_sum, 1e-9):4.1f}x less")
+    missing = sorted(f for f, n in counts_all.items() if n and f not in texts)
+    if missing:
+        print(f"  (tables: all also fills {', '.join(missing)}, which this checkout has no entries of to scale: "
+              "not counted)")
     return 0
 
 

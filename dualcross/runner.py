@@ -15,7 +15,9 @@ running at once. It does not replace DVC's bookkeeping, it drives it:
    the next shift), so that a long run has whole shifts' results early and the report of a
    stopped run is filled shift by shift instead of holding every teacher and no evaluation.
 2. A stage starts when every stage it depends on has finished, as
-   ``dvc --wait-for-lock repro --single-item <stage>``: DVC itself checks the stage, removes its
+   ``dvc --wait-for-lock repro --single-item <stage>`` (a stage of ``pipelines/<kind>/dvc.yaml``
+   with its file, ``pipelines/student/dvc.yaml:student@...``; the runner's own messages, logs and
+   timings use the stage name alone, which is unique across the files): DVC itself checks the stage, removes its
    outputs, runs it, caches the outputs and writes its entry of ``dvc.lock``. DVC releases its
    repository lock while a stage's command runs and takes per-path read/write locks, so
    independent stages run side by side; ``--wait-for-lock`` makes the short lock-holding parts
@@ -44,9 +46,12 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 LOG_DIR = Path(".dvc") / "tmp" / "runner"
+# The lock files of the pipeline: the root's and one per stage kind (dvc.yaml says why).
+LOCK_GLOBS = ("dvc.lock", "pipelines/*/dvc.lock")
 STOP_GRACE_S = 60.0         # after SIGINT, how long a stopping stage may take before it is killed
 
 
@@ -54,22 +59,45 @@ def _dvc(*args: str, capture: bool = True) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "dvc", *args], capture_output=capture, text=True)
 
 
-def pipeline_graph(root: Path) -> tuple[list[str], dict[str, set[str]]]:
-    """(every stage in DVC's topological order, {stage: the stages it depends on})."""
+@dataclass
+class Pipeline:
+    """The stages of every dvc.yaml of the repository, by stage name."""
+    order: list[str]                 # DVC's topological order
+    upstream: dict[str, set[str]]    # stage -> the stages it depends on
+    address: dict[str, str]          # stage -> what ``dvc repro`` takes (a root stage: its name)
+    lock: dict[str, str]             # stage -> its lock file, relative to the root
+
+    def by_lock(self) -> dict[str, set[str]]:
+        files: dict[str, set[str]] = {}
+        for stage, lock in self.lock.items():
+            files.setdefault(lock, set()).add(stage)
+        return files
+
+
+def pipeline_graph(root: Path) -> Pipeline:
+    """Every stage of the repository's dvc.yaml files, with DVC's dependency graph."""
     from dvc.repo import Repo
     with Repo(str(root)) as repo:
         graph = repo.index.graph
         import networkx as nx
-        order = [s.addressing for s in reversed(list(nx.topological_sort(graph)))]
-        upstream = {s.addressing: {d.addressing for d in graph.successors(s)} for s in graph.nodes}
-    return order, upstream
+        address, lock = {}, {}
+        for s in graph.nodes:
+            if s.name in address:
+                raise RuntimeError(f"runner: stage name {s.name!r} is in two dvc.yaml files ({address[s.name]}, "
+                                   f"{s.addressing}); the runner names stages without their file")
+            address[s.name] = s.addressing
+            lock[s.name] = os.path.relpath(os.path.join(os.path.dirname(s.dvcfile.path), "dvc.lock"), root)
+        order = [s.name for s in reversed(list(nx.topological_sort(graph)))]
+        upstream = {s.name: {d.name for d in graph.successors(s)} for s in graph.nodes}
+    return Pipeline(order, upstream, address, lock)
 
 
-def stale_stages(root: Path) -> set[str]:
-    """Stages DVC reports as changed (deps, outs, params or command)."""
+def stale_stages(root: Path, pipeline: Pipeline) -> set[str]:
+    """Stages DVC reports as changed (deps, outs, params or command), by name."""
     from dvc.repo import Repo
+    name = {addr: stage for stage, addr in pipeline.address.items()}
     with Repo(str(root)) as repo:
-        return set(repo.status())
+        return {name.get(addr, addr) for addr in repo.status()}
 
 
 def to_run(order: list[str], upstream: dict[str, set[str]], stale: set[str]) -> list[str]:
@@ -110,12 +138,16 @@ def chain_order(todo: list[str]) -> list[str]:
     return [stage for _, stage in sorted(enumerate(todo), key=key)]
 
 
-def lock_outputs(root: Path) -> dict[str, tuple]:
-    """{stage: its outputs' (path, hash) pairs} from dvc.lock ({} before the first run). Read
-    while other DVC processes may write the file: a partial read is retried."""
+def lock_files(root: Path) -> list[Path]:
+    """The lock files that exist: the root's, then one per stage kind (``LOCK_GLOBS``)."""
+    return [path for pattern in LOCK_GLOBS for path in sorted(root.glob(pattern)) if path.is_file()]
+
+
+def _lock_entries(path: Path) -> dict[str, tuple]:
+    """{stage: its outputs' (path, hash) pairs} of one lock file. Read while other DVC processes
+    may write the file: a partial read is retried."""
     import yaml
     loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
-    path = root / "dvc.lock"
     for attempt in range(20):
         try:
             text = path.read_text() if path.is_file() else ""
@@ -127,25 +159,36 @@ def lock_outputs(root: Path) -> dict[str, tuple]:
     raise RuntimeError(f"runner: cannot read {path} (it stayed malformed for several seconds)")
 
 
-def prune_lock(root: Path, stages: set[str], dry: bool = False) -> list[str]:
-    """Drop the dvc.lock entries of stages that are no longer in the pipeline (a table, shift,
-    method or seed chosen before), and return their names. DVC keeps such entries for good
+def lock_outputs(root: Path, locks: list[str] | None = None) -> dict[str, tuple]:
+    """{stage: its outputs' (path, hash) pairs} from the lock files (``locks``, relative to the
+    root; default every one there is), {} before the first run."""
+    found: dict[str, tuple] = {}
+    for path in ([root / lock for lock in locks] if locks is not None else lock_files(root)):
+        found.update(_lock_entries(path))
+    return found
+
+
+def prune_lock(root: Path, stages: dict[str, set[str]], dry: bool = False) -> list[str]:
+    """Drop the lock-file entries of stages that are no longer in the pipeline (a table, shift,
+    method or seed chosen before, or a stage that moved to another dvc.yaml), and return their
+    names; ``stages``: {lock file relative to the root: the stages of its dvc.yaml}. DVC keeps such entries for good
     (treeverse/dvc#5293), and since it rewrites the whole lock after every stage while holding its
     repository lock (benchmarks/bench_stage_overhead.py), each one slows every later stage: after
     one run of ``tables: all`` the default would pay for 785 entries instead of 246. Git keeps the
     old lock; a stage that comes back with the same inputs is restored from DVC's run cache
     without running (an evaluation), or, for a training (persist outputs, which the run cache
     leaves out), starts from the checkpoint still in its folder. ``dry``: only say which."""
-    path = root / "dvc.lock"
-    if not path.is_file():
-        return []
-    gone = sorted(name for name in lock_outputs(root) if name not in stages)
-    if gone and not dry:
-        from dvc.utils.serialize import modify_yaml   # DVC's own lock writer: its format, unchanged
-        with modify_yaml(str(path)) as data:
-            for name in gone:
-                data["stages"].pop(name, None)
-    return gone
+    every: list[str] = []
+    for path in lock_files(root):
+        mine = stages.get(path.relative_to(root).as_posix(), set())
+        gone = sorted(name for name in _lock_entries(path) if name not in mine)
+        if gone and not dry:
+            from dvc.utils.serialize import modify_yaml   # DVC's own lock writer: its format, unchanged
+            with modify_yaml(str(path)) as data:
+                for name in gone:
+                    data["stages"].pop(name, None)
+        every += gone
+    return every
 
 
 def needs_start(stage: str, stale: set[str], upstream: dict[str, set[str]], inside: set[str],
@@ -159,10 +202,10 @@ def _log_name(stage: str) -> str:
     return stage.replace("@", "__").replace("/", "_") + ".log"
 
 
-def _repro(stage: str, log, env: dict) -> subprocess.Popen:
-    """DVC checking and running one stage, its output into ``log``, in a process group of its own
-    (so that :func:`stop_stages` reaches DVC and the stage's command together)."""
-    return subprocess.Popen([sys.executable, "-m", "dvc", "--wait-for-lock", "repro", "--single-item", stage],
+def _repro(address: str, log, env: dict) -> subprocess.Popen:
+    """DVC checking and running one stage (its DVC address), its output into ``log``, in a process
+    group of its own (so that :func:`stop_stages` reaches DVC and the stage's command together)."""
+    return subprocess.Popen([sys.executable, "-m", "dvc", "--wait-for-lock", "repro", "--single-item", address],
                             stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True)
 
 
@@ -351,17 +394,19 @@ def run(root: Path, jobs: int, dry: bool = False) -> int:
             print(f"runner: params.yaml: {err}", file=sys.stderr)
             return 1
     env = {**os.environ, "DVC_NO_ANALYTICS": "1", "MLFLOW_DISABLE_TELEMETRY": "true"}
-    order, upstream = pipeline_graph(root)
-    gone = prune_lock(root, set(order), dry)
+    pipeline = pipeline_graph(root)
+    order, upstream, address = pipeline.order, pipeline.upstream, pipeline.address
+    gone = prune_lock(root, pipeline.by_lock(), dry)
     if gone:
         shown = ", ".join(gone[:5]) + (f", … ({len(gone) - 5} more)" if len(gone) > 5 else "")
-        print(f"runner: dvc.lock: {'would drop' if dry else 'dropped'} the entries of {len(gone)} stage(s) no longer "
-              f"in the pipeline: {shown} (DVC keeps them, and every entry slows each later stage's lock update)")
-    stale = stale_stages(root)
+        print(f"runner: lock files: {'would drop' if dry else 'dropped'} the entries of {len(gone)} stage(s) no "
+              f"longer in the pipeline: {shown} (DVC keeps them, and every entry slows each later stage's lock "
+              "update)")
+    stale = stale_stages(root, pipeline)
     if "params" in stale and "params" in upstream:
         if not _run_params_first(root, env):
             return 1
-        stale = stale_stages(root)
+        stale = stale_stages(root, pipeline)
     todo = chain_order(to_run(order, upstream, stale))
     if not todo:
         print("runner: data and pipelines are up to date")
@@ -369,7 +414,7 @@ def run(root: Path, jobs: int, dry: bool = False) -> int:
         return 0
     print("\n".join(plan_lines(todo, stale, jobs, read_durations(root / LOG_DIR))))
     if dry:
-        print("\n".join(todo))
+        print("\n".join(address[stage] for stage in todo))
         return 0
     LOG_DIR.mkdir(parents=True, exist_ok=True)
     pending = list(todo)
@@ -377,7 +422,8 @@ def run(root: Path, jobs: int, dry: bool = False) -> int:
     done: set[str] = set()
     changed: dict[str, bool] = {}                      # finished stage -> outputs changed
     unstarted = 0
-    before = lock_outputs(root)
+    locks = sorted(set(pipeline.lock.values()))
+    before = lock_outputs(root, locks)
     failed: list[str] = []
     inside = set(todo)
     bar = tqdm(total=len(todo), desc="runner", unit="stage", dynamic_ncols=True)
@@ -398,7 +444,7 @@ def run(root: Path, jobs: int, dry: bool = False) -> int:
                             bar.update(1)
                             continue
                         log = open(LOG_DIR / _log_name(stage), "w")
-                        proc = _repro(stage, log, env)
+                        proc = _repro(address[stage], log, env)
                         running[stage] = (proc, time.perf_counter(), log)
                         pending.remove(stage)
             elif not running:
@@ -412,13 +458,13 @@ def run(root: Path, jobs: int, dry: bool = False) -> int:
                 bar.update(1)
                 took = time.perf_counter() - start
                 text = (LOG_DIR / _log_name(stage)).read_text(errors="replace")
-                ran = f"Running stage '{stage}'" in text
+                ran = f"Running stage '{address[stage]}'" in text
                 if proc.returncode != 0:
                     failed.append(stage)
                     bar.write(f"runner: {stage} FAILED after {took:.0f} s; log: {LOG_DIR / _log_name(stage)}")
                 else:
                     done.add(stage)
-                    changed[stage] = lock_outputs(root).get(stage) != before.get(stage)
+                    changed[stage] = lock_outputs(root, [pipeline.lock[stage]]).get(stage) != before.get(stage)
                     if ran:
                         bar.write(f"runner: {stage} done in {took:.0f} s")
                         record_duration(LOG_DIR, stage, took)

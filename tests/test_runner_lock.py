@@ -57,3 +57,38 @@ def test_entries_of_stages_that_left_the_pipeline_are_dropped_and_come_back_from
                           text=True, check=True)
     assert "is cached - skipping run" in done.stdout + done.stderr
     assert (repo / "b.txt").read_text() == "src:b" and set(lock_stages(repo)) == {"a", "b"}
+
+
+def test_stages_of_a_second_dvc_yaml_run_by_name_lock_in_their_own_file_and_a_moved_stage_leaves_the_old_lock(
+        tiny_dvc_repo):
+    """The layout of this repository: a stage kind in ``pipelines/<kind>/dvc.yaml`` (wdir: the root)
+    with a lock of its own. The runner addresses it with its file, names it without, and when a
+    stage moves from the root's dvc.yaml into such a file its old entry leaves the root's lock."""
+    repo, env = tiny_dvc_repo.path, tiny_dvc_repo.env
+    (repo / "src.txt").write_text("src:")
+    b_in_root = "stages:" + STAGE.format(name="a") + STAGE.format(name="b")
+    (repo / "dvc.yaml").write_text(b_in_root)
+    runner(repo, env)
+    assert set(lock_stages(repo)) == {"a", "b"}
+
+    (repo / "dvc.yaml").write_text("stages:" + STAGE.format(name="a"))
+    (repo / "pipelines" / "kind").mkdir(parents=True)
+    moved = STAGE.format(name="b").replace("    cmd:", "    wdir: ../..\n    cmd:")
+    (repo / "pipelines" / "kind" / "dvc.yaml").write_text("stages:" + moved)
+    out = runner(repo, env, "--dry")
+    assert "would drop the entries of 1 stage(s) no longer in the pipeline: b" in out
+    assert "pipelines/kind/dvc.yaml:b" in out.splitlines()          # --dry lists what `dvc repro` takes
+    out = runner(repo, env)
+    assert "dropped the entries of 1 stage(s) no longer in the pipeline: b" in out
+    assert set(lock_stages(repo)) == {"a"}
+    sub = yaml.safe_load((repo / "pipelines" / "kind" / "dvc.lock").read_text())["stages"]
+    assert set(sub) == {"b"} and (repo / "b.txt").read_text() == "src:b"
+
+    # a change upstream re-runs both, each named without its file, each in its own lock
+    (repo / "src.txt").write_text("new:")
+    out = runner(repo, env)
+    assert "runner: a done" in out and "runner: b done" in out, out
+    assert (repo / "b.txt").read_text() == "new:b"
+    status = subprocess.run([sys.executable, "-m", "dvc", "status"], cwd=repo, env=env, capture_output=True,
+                            text=True, check=True).stdout
+    assert "up to date" in status, status

@@ -10,9 +10,18 @@ import sys
 import pytest
 import yaml
 
-from dualcross.tables import (TablesError, apply_overrides, check, expand, render, runs, runs_of_params, sync,
-                              _sets)
+from dualcross.tables import (STAGE_FILES, TablesError, _sets, apply_overrides, check, expand, render, runs,
+                              runs_of_params, stage_address, sync)
 from tests.conftest import REPO
+
+
+def _copy_pipelines(root, *names):
+    """The repository's dvc.yaml files (the root's and pipelines/<kind>/) and ``names`` into ``root``."""
+    for path in [REPO / "dvc.yaml", *sorted((REPO / "pipelines").glob("*/dvc.yaml"))]:
+        (root / path.relative_to(REPO)).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(path, root / path.relative_to(REPO))
+    for name in names:
+        shutil.copy(REPO / name, root / name)
 
 SHIFTS = ["day2night", "dry2rain", "boston2singapore", "nuscenes2lyft"]
 METHODS = ["lss", "lss_dp", "wide_aug", "vanilla_da", "progressive_da", "depth_supv_da", "input_fusion_teacher",
@@ -110,15 +119,16 @@ def test_dvc_yaml_stages_are_exactly_the_runs_of_the_committed_runs_file(tmp_pat
     assert (REPO / "runs.yaml").read_text() == render(runs_of_params(raw)), "run python -m dualcross.tables sync"
     root = tmp_path / "repo"
     root.mkdir()
-    for name in ("dvc.yaml", "params.yaml"):
-        shutil.copy(REPO / name, root / name)
+    _copy_pipelines(root, "params.yaml")
     raw["tables"], raw["seeds"] = ["ablation_modules"], [0, 1]
     (root / "params.yaml").write_text(yaml.safe_dump(raw))
     sync(root / "params.yaml", root / "runs.yaml")
     subprocess.run(["git", "init", "-q"], cwd=root, check=True)
     subprocess.run([sys.executable, "-m", "dvc", "init", "-q"], cwd=root, check=True)
-    out = subprocess.run([sys.executable, "-m", "dvc", "stage", "list", "--name-only"], cwd=root, check=True,
-                         capture_output=True, text=True).stdout.split()
+    addresses = subprocess.run([sys.executable, "-m", "dvc", "stage", "list", "--all", "--name-only"], cwd=root,
+                               check=True, capture_output=True, text=True).stdout.split()
+    out = [s.rpartition(":")[2] for s in addresses]
+    assert sorted(addresses) == sorted(stage_address(s) for s in out)     # what the report's commands say
     want = runs_of_params(raw)
     assert sorted(s for s in out if "@" in s) == sorted(
         [f"teacher@{k}" for k in want["teacher"]] + [f"student@{k}" for k in want["student"]]
@@ -145,8 +155,7 @@ def test_dvc_yaml_has_a_density_cache_stage_only_when_the_table_is_chosen(tmp_pa
     raw = yaml.safe_load((REPO / "params.yaml").read_text())
     root = tmp_path / "repo"
     root.mkdir()
-    for name in ("dvc.yaml", "params.yaml"):
-        shutil.copy(REPO / name, root / name)
+    _copy_pipelines(root, "params.yaml")
     subprocess.run(["git", "init", "-q"], cwd=root, check=True)
     subprocess.run([sys.executable, "-m", "dvc", "init", "-q"], cwd=root, check=True)
 
@@ -155,8 +164,9 @@ def test_dvc_yaml_has_a_density_cache_stage_only_when_the_table_is_chosen(tmp_pa
     def stages(tables):
         (root / "params.yaml").write_text(yaml.safe_dump({**raw, "tables": tables, "seeds": [0]}))
         sync(root / "params.yaml", root / "runs.yaml")
-        return subprocess.run([sys.executable, "-m", "dvc", "stage", "list", "--name-only"], cwd=root, check=True,
-                              capture_output=True, text=True).stdout.split()
+        return [s.rpartition(":")[2] for s in subprocess.run(
+            [sys.executable, "-m", "dvc", "stage", "list", "--all", "--name-only"], cwd=root, check=True,
+            capture_output=True, text=True).stdout.split()]
     assert not [s for s in stages(["main"]) if s.startswith("depth_gt_sweeps")]
     listed = stages(["lidar_density"])
     assert sorted(s for s in listed if s.startswith("depth_gt_sweeps")) == [
@@ -169,8 +179,7 @@ def test_exp_run_updates_runs_yaml_and_queues_the_experiment_with_it(tmp_path):
     experiment whose params and runs.yaml agree, and the workspace keeps its own (nothing is trained)."""
     root = tmp_path / "repo"
     root.mkdir()
-    for name in ("dvc.yaml", "params.yaml", "runs.yaml"):
-        shutil.copy(REPO / name, root / name)
+    _copy_pipelines(root, "params.yaml", "runs.yaml")
     env = {**__import__("os").environ, "PYTHONPATH": str(REPO), "DVC_NO_ANALYTICS": "1"}
 
     def run(*cmd):
@@ -194,3 +203,21 @@ def test_exp_run_updates_runs_yaml_and_queues_the_experiment_with_it(tmp_path):
     assert sorted(queued["student"]) == sorted(f"day2night-{m}-0" for m in (
         "lss", "lss_dp", "wide_aug", "vanilla_da", "depth_supv_da", "dualcross"))
     assert yaml.safe_load(run("git", "show", f"{rev}:params.yaml"))["tables"] == ["ablation_modules"]
+
+
+def test_each_stage_kind_is_in_the_dvc_yaml_that_stage_files_names_and_runs_from_the_root():
+    """pipelines/<kind>/dvc.yaml hold the matrix stages (one lock each); every stage there runs
+    from the repository root, so that its paths mean what they mean in the root dvc.yaml."""
+    files = {str(path.relative_to(REPO)): yaml.safe_load(path.read_text())
+             for path in sorted((REPO / "pipelines").glob("*/dvc.yaml"))}
+    assert set(files) == set(STAGE_FILES.values())
+    for name, file in STAGE_FILES.items():
+        assert name in files[file]["stages"], (name, file)
+    assert {n for f in files.values() for n in f["stages"]} == set(STAGE_FILES)
+    assert not set(STAGE_FILES) & set(yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"])
+    for file, tree in files.items():
+        assert tree["vars"] == ["../../runs.yaml"], file
+        for name, stage in tree["stages"].items():
+            assert stage["do"]["wdir"] == "../..", (file, name)
+    assert stage_address("evaluate@day2night-lss-0") == "pipelines/evaluate/dvc.yaml:evaluate@day2night-lss-0"
+    assert stage_address("report") == "report" and stage_address("depth_gt_sweeps@sweeps1") == "depth_gt_sweeps@sweeps1"

@@ -58,7 +58,7 @@ def test_step_csv_keeps_the_rows_up_to_the_resume_step(tmp_path):
 def test_a_run_logs_params_per_step_values_metrics_tags_and_artifacts(tmp_path, monkeypatch):
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
-    monkeypatch.setenv("DVC_STAGE", "student@day2night-dualcross")
+    monkeypatch.setenv("DVC_STAGE", "pipelines/student/dvc.yaml:student@day2night-dualcross")   # DVC: file and name
     (tmp_path / "metrics.json").write_text("{}")
     tags = tracking.run_tags("student", "day2night", "dualcross", "smoke", 0)
     with tracking.start_run(experiment="t", stage="student", name="student/day2night/dualcross", tags=tags,
@@ -113,3 +113,21 @@ def test_concurrent_first_runs_share_one_new_store(tmp_path):
     errors = [w.communicate(timeout=240)[1] for w in workers]
     assert [w.returncode for w in workers] == [0, 0, 0], errors
     assert sorted(r["name"] for r in tracking.search_runs("e", uri)) == ["w0", "w1", "w2"]
+
+
+def test_git_dirty_ignores_what_the_pipeline_writes_and_names_an_edited_file(tiny_dvc_repo):
+    repo, env = tiny_dvc_repo.path, tiny_dvc_repo.env
+    written = ["dvc.lock", "pipelines/student/dvc.lock", "metrics/eval/a.json", "plots/student/a.csv",
+               "reports/tables.md"]
+    for path in [*written, "pipelines/student/dvc.yaml", "code.py"]:
+        (repo / path).parent.mkdir(parents=True, exist_ok=True)
+        (repo / path).write_text("0\n")
+    for cmd in (["git", "add", "-A"], ["git", "commit", "-qm", "base"]):
+        subprocess.run(cmd, cwd=repo, env=env, check=True, capture_output=True)
+    for path in written:                          # a running pipeline rewrites these: still clean
+        (repo / path).write_text("1\n")
+    assert tracking.git_state(repo)["git_dirty"] == "false"
+    (repo / "pipelines/student/dvc.yaml").write_text("1\n")      # an edited stage definition is not
+    (repo / "code.py").write_text("1\n")
+    state = tracking.git_state(repo)
+    assert state["git_dirty"] == "true" and state["git_dirty_paths"] == "code.py pipelines/student/dvc.yaml"

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from dualcross.report.paper import load_paper_tables
+from dualcross.tables import stage_address
 from dualcross.report.results import (
     SHIFT_NAMES, TABLE_ROWS, TITLES, Lookup, method_label,
 )
@@ -112,7 +113,7 @@ def loss_figure(shift: str, context: dict, curves: Path | None, out: Path) -> Sh
     if not data:
         return Shown("loss", shift, None,
                      f"No loss curves of {name}: no `{shift}-<method>-<seed>.csv` with rows in the curves "
-                     f"folder; run its students (`dvc repro --glob 'student@{shift}-*'`).")
+                     f"folder; run its students (`dvc repro --glob '{stage_address(f'student@{shift}-*')}'`).")
     with default_style():
         from matplotlib.figure import Figure
         fig = Figure(figsize=(13, 5.2), dpi=DPI, layout="constrained")
@@ -180,7 +181,7 @@ def iou_figure(shift: str, records: list[dict], context: dict, out: Path) -> Sho
     if not methods:
         return Shown("iou", shift, None,
                      f"No IoU chart of {name}: none of its evaluations has run yet "
-                     f"(`dvc repro --glob 'evaluate@{shift}-*'`).")
+                     f"(`dvc repro --glob '{stage_address(f'evaluate@{shift}-*')}'`).")
     paper, paper_name = paper_values(shift)
     with default_style():
         from matplotlib.figure import Figure
@@ -274,7 +275,8 @@ def dial_figure(records: list[dict], context: dict, out: Path) -> Shown:
                for c in ("vehicle", "road", "lane")):
         (out / "severity-dial.png").unlink(missing_ok=True)
         return Shown("dial", "severity_dial", None, "No severity-dial figure: none of its evaluations has run yet "
-                     "(`dvc repro --glob 'evaluate@*-night*' 'evaluate@*-rain*'` and the main runs).")
+                     f"(`dvc repro --glob '{stage_address('evaluate@*-night*')}' '{stage_address('evaluate@*-rain*')}'` and the "
+                     "main runs).")
     with default_style():
         from matplotlib.figure import Figure
         fig = Figure(figsize=(13.0, 4.2 * len(shifts) + 0.6), dpi=DPI, layout="constrained")
@@ -324,7 +326,7 @@ def density_figure(records: list[dict], context: dict, out: Path) -> Shown:
         (out / "lidar-density.png").unlink(missing_ok=True)
         return Shown("density", "lidar_density", None,
                      "No LiDAR-density figure: none of its evaluations has run yet (`dvc repro --glob "
-                     f"'evaluate@{shift}-*-sweeps*'` and the main runs).")
+                     f"'{stage_address(f'evaluate@{shift}-*-sweeps*')}'` and the main runs).")
     with default_style():
         from matplotlib.figure import Figure
         fig = Figure(figsize=(13.0, 4.6), dpi=DPI, layout="constrained")
@@ -403,7 +405,7 @@ def pick_pictures(context: dict, pictures: Path | None, out: Path | None = None)
             files = sorted(folder.glob("*.png")) if folder.is_dir() else []
             if not files:
                 entries.append(Shown("picture", shift, None, f"{method_label(method)}: no pictures of `{run}` "
-                                     f"yet, `dvc repro evaluate@{run}` makes them."))
+                                     f"yet, `dvc repro {stage_address(f'evaluate@{run}')}` makes them."))
                 continue
             for k, f in enumerate(files[:count]):
                 shown_path = f if out is None else jpeg_copy(f, Path(out) / f"picture-{run}-{k}.jpg")
@@ -428,7 +430,7 @@ def pick_detection_pictures(context: dict, pictures: Path | None, out: Path | No
             files = sorted(folder.glob("*.png")) if folder is not None and folder.is_dir() else []
             if not files:
                 entries.append(Shown("picture", table, None, f"`{key}`: no pictures yet, `dvc repro "
-                                     f"evaluate_det@{key}` makes them."))
+                                     f"{stage_address(f'evaluate_det@{key}')}` makes them."))
                 continue
             shown_path = files[0] if out is None else jpeg_copy(files[0], Path(out) / f"picture-det-{key}-0.jpg")
             entries.append(Shown("picture", table, shown_path, f"`{key}`: ground-truth (green) and predicted (red) "

@@ -1,0 +1,42 @@
+# The teacher trainings of the chosen tables: the LiDAR teacher (and the input-fusion and
+# depth-network teachers) per <shift>-<kind>-<seed>.
+#
+# One dvc.yaml (and dvc.lock) per stage kind: the repository's dvc.yaml says why. Every stage
+# runs from the repository root (wdir), so its paths read as in the root dvc.yaml; its runs come
+# from runs.yaml (python -m dualcross.tables sync).
+vars:
+  - ../../runs.yaml
+
+stages:
+  teacher:
+    foreach: ${runs.teacher}        # <shift>-<kind>-<seed>: the teachers the chosen students need
+    do:
+      wdir: ../..
+      cmd: >-
+        python -m stages.launch --params params.yaml --section train -- stages.teacher --params params.yaml --splits data/splits --cache ${item.cache}
+        --shift ${item.shift} --method ${item.kind} --seed ${item.seed}
+        --out data/teacher/${key}
+        --losses plots/teacher/${key}.csv
+      deps:
+        - data/params/teacher.json
+        - stages/teacher.py
+        - stages/__init__.py
+        - stages/launch.py
+        - dualcross/distributed.py
+        - dualcross/stage_params.py
+        - dualcross/config.py
+        - dualcross/geometry.py
+        - dualcross/runtime.py
+        - dualcross/train
+        - dualcross/model
+        - dualcross/losses.py
+        - dualcross/data
+        - dualcross/tracking.py
+        - data/splits/${item.shift}.json
+        - ${item.cache}
+      outs:
+        # persist: a killed `dvc repro` resumes from the checkpoint (which carries a fingerprint)
+        - data/teacher/${key}:
+            persist: true
+        - plots/teacher/${key}.csv:   # the loss curve (report figures)
+            cache: false
