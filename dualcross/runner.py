@@ -533,6 +533,11 @@ def main(argv: list[str] | None = None) -> int:
                          "(when params.yaml changed: it only validates the file and writes what each stage reads)")
     ap.add_argument("--root", default=".", help="the repository (default: the working directory)")
     args = ap.parse_args(argv)
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        # Started as `... &` from a script: the shell ignores SIGINT for it, and its stages would
+        # inherit that, so SIGINT would neither stop the runner nor reach a stage (only the SIGKILL
+        # after STOP_GRACE_S would). A handler, unlike SIG_IGN, is not passed on to the stages.
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         return run(Path(args.root).resolve(), max(1, args.jobs), args.dry)
     except KeyboardInterrupt:                    # before the main loop (which reports its own)

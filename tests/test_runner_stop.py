@@ -10,7 +10,9 @@ import textwrap
 import time
 from pathlib import Path
 
-from dualcross.runner import stop_stages
+import pytest
+
+from dualcross.runner import STOP_GRACE_S, stop_stages
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -58,7 +60,15 @@ def test_stop_stages_reaches_the_whole_group_and_kills_what_ignores_sigint(tmp_p
     assert wait_for(lambda: not alive(child), 10), "the stage's command outlived its stage"
 
 
-def test_a_signal_to_the_runner_stops_its_stages_and_says_how_to_go_on(tiny_dvc_repo):
+def _ignore_sigint():
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+# SIGTERM; and SIGINT to a runner started as `... &` from a script, which the shell starts with
+# SIGINT ignored (so would its stages be, unless the runner undoes it)
+@pytest.mark.parametrize("sig, start", [(signal.SIGTERM, None), (signal.SIGINT, _ignore_sigint)],
+                         ids=["sigterm", "sigint-background"])
+def test_a_signal_to_the_runner_stops_its_stages_and_says_how_to_go_on(tiny_dvc_repo, sig, start):
     repo, env = tiny_dvc_repo.path, tiny_dvc_repo.env
     slow = "import os, sys, time; open(sys.argv[1] + '.pid', 'w').write(str(os.getpid())); time.sleep(120)"
     (repo / "slow.py").write_text(slow + "\nopen(sys.argv[1], 'w').write('done')\n")
@@ -79,15 +89,18 @@ def test_a_signal_to_the_runner_stops_its_stages_and_says_how_to_go_on(tiny_dvc_
     for cmd in (["git", "add", "-A"], ["git", "commit", "-qm", "init"]):
         subprocess.run(cmd, cwd=repo, env=env, check=True, capture_output=True)
     runner = subprocess.Popen([sys.executable, "-m", "dualcross.runner", "-j", "2", "--root", str(repo)],
-                              cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                              cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                              preexec_fn=start)
     pids = [repo / "a.txt.pid", repo / "b.txt.pid"]
     try:
         assert wait_for(lambda: all(p.is_file() for p in pids), 180), "the slow stages did not start"
     finally:
         time.sleep(0.5)
-        runner.send_signal(signal.SIGTERM)
+        runner.send_signal(sig)
+        t0 = time.monotonic()
         out, err = runner.communicate(timeout=120)
     assert runner.returncode == 130, out + err
+    assert time.monotonic() - t0 < STOP_GRACE_S / 2, "the stages were killed after the grace time, not stopped"
     assert "runner: quick done" in out
     assert "interrupted; stopping 2 running stage(s): slow_a, slow_b" in err
     assert "1 stage(s) finished, 2 stopped, 0 not started. Run the same command again" in err
