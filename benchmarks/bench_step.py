@@ -63,6 +63,7 @@ def default_params(tmp: Path, small_world: bool) -> Path:
     raw["seeds"] = [0]
     if small_world:
         raw["world"]["scenes"] = SMALL_WORLD
+        raw["shifts"] = [SHIFT]           # the split stage refuses a shift whose domains the small world lacks
     path = tmp / "params.yaml"
     path.write_text(yaml.safe_dump(raw, sort_keys=False))
     return path
@@ -91,7 +92,7 @@ def make_setup(params_path: Path, world: Path, splits: Path, cache: Path, method
         params.train, precision=path["precision"], threads=path["threads"], num_workers=path["workers"]))
     original = run_module._load_teacher
 
-    def untrained_teacher(m, teacher_dir, p, seed):
+    def untrained_teacher(m, teacher_dir, p, seed, task="segmentation"):
         if m.teacher is None:
             return None, None
         return (build_network(p.model, p.grid, p.data.final_dim, len(p.labels.classes), m.teacher),
