@@ -249,6 +249,20 @@ def _log_tail(stage: str, lines: int = 25) -> str:
 
 DURATIONS = LOG_DIR / "durations.json"
 STEPS_LINE = re.compile(r": (\d+) steps in (\d+) s \(")
+TRAIN_BAR = re.compile(r"\| *(\d+)/(\d+) \[[^\]]*(?:step/s|s/step)")      # a training's tqdm bar
+
+
+def measured_seconds(log: str, took: float) -> float | None:
+    """How long a stage takes, from one run of it (its log and wall time): the wall time, except
+    for a training that did not train all its steps in this run, which says nothing (None). Such
+    a training resumed from a checkpoint: a finished one (the stage re-ran for a dependency that
+    does not change the result, or moved to another dvc.yaml: a few seconds) or that of a stopped
+    run (part of the steps)."""
+    bars = TRAIN_BAR.findall(log)
+    if not bars:
+        return took
+    trained = STEPS_LINE.search(log)
+    return took if trained and int(trained.group(1)) == int(bars[-1][1]) else None
 
 
 def stage_kind(stage: str) -> str:
@@ -266,8 +280,9 @@ def read_durations(log_dir: Path) -> dict[str, float]:
     found: dict[str, float] = {}
     if log_dir.is_dir():
         for log in sorted(log_dir.glob("*.log")):
-            match = STEPS_LINE.search(log.read_text(errors="replace"))
-            if match:
+            text = log.read_text(errors="replace")
+            match = STEPS_LINE.search(text)
+            if match and measured_seconds(text, 0.0) is not None:      # all its steps, in this log
                 found[log.stem.replace("__", "@", 1)] = float(match.group(2))
     recorded = log_dir / DURATIONS.name
     if recorded.is_file():
@@ -467,7 +482,8 @@ def run(root: Path, jobs: int, dry: bool = False) -> int:
                     changed[stage] = lock_outputs(root, [pipeline.lock[stage]]).get(stage) != before.get(stage)
                     if ran:
                         bar.write(f"runner: {stage} done in {took:.0f} s")
-                        record_duration(LOG_DIR, stage, took)
+                        if measured_seconds(text, took) is not None:
+                            record_duration(LOG_DIR, stage, took)
     except (KeyboardInterrupt, _Stop):
         bar.close()
         stopping = sorted(running)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from dualcross.runner import estimate, read_durations, record_duration, stage_kind
+from dualcross.runner import estimate, measured_seconds, read_durations, record_duration, stage_kind
 
 
 def test_a_stage_kind_drops_the_shift_and_the_seed():
@@ -20,6 +20,21 @@ def test_durations_come_from_the_record_and_from_training_logs(tmp_path):
     record_duration(tmp_path, "evaluate@day2night-lss-0", 31.04)
     record_duration(tmp_path, "student@day2night-lss-0", 95.0)       # the record wins over the log
     assert read_durations(tmp_path) == {"student@day2night-lss-0": 95.0, "evaluate@day2night-lss-0": 31.0}
+
+
+def test_a_training_that_resumed_from_a_checkpoint_says_nothing_about_its_time(tmp_path):
+    full = ("lss day2night seed 0:  50%|#####     | 150/300 [01:00<01:00,  2.5step/s]\r"
+            "lss day2night seed 0: 100%|##########| 300/300 [02:00<00:00,  2.5step/s]\n"
+            "lss day2night seed 0: 300 steps in 120 s (0.400 s/step, bf16, 1 thread(s))\n")
+    finished = "lss day2night seed 0: 100%|##########| 300/300 [00:00<?, ?step/s]\n"      # resumed at its end
+    stopped = ("lss day2night seed 0: 100%|##########| 300/300 [01:00<00:00,  2.5step/s]\n"
+               "lss day2night seed 0: 150 steps in 60 s (0.400 s/step, bf16, 1 thread(s))\n")  # resumed half-way
+    evaluation = "evaluate: 100%|##########| 12/12 [00:20<00:00,  1.7batch/s]\n"
+    assert measured_seconds(full, 131.0) == 131.0 and measured_seconds(evaluation, 25.0) == 25.0
+    assert measured_seconds(finished, 21.0) is None and measured_seconds(stopped, 70.0) is None
+    (tmp_path / "student__day2night-lss-0.log").write_text(stopped)          # nor does its log
+    (tmp_path / "student__day2night-lss-1.log").write_text(full)
+    assert read_durations(tmp_path) == {"student@day2night-lss-1": 120.0}
 
 
 def test_the_estimate_uses_the_stage_then_its_method_then_the_median_of_its_stage():
