@@ -84,7 +84,8 @@ class BoxTable:
              max_objects: int) -> "BoxTable":
         path = Path(folder) / LABELS_FILE.format(dataset=dataset)
         if not path.is_file():
-            raise FileNotFoundError(f"{path} is missing: the det_labels stage writes it (dvc repro det_labels)")
+            raise FileNotFoundError(f"{path} is missing: the det_labels stage writes it "
+                                    "(dvc repro pipelines/detection/dvc.yaml:det_labels)")
         raw = json.loads(path.read_text())
         return cls(raw["samples"], classes, grid, min_radius, max_objects, str(path))
 

@@ -15,8 +15,8 @@ ours without a number says why, with the command that would fill it, in one of t
 
 * ``not implemented: ...``: no such method in ``dualcross.train.methods`` yet;
 * ``not configured: add `x` to `methods` (or `shifts`) in params.yaml, then `dvc repro```;
-* ``not run yet: `dvc repro pipelines/evaluate/dvc.yaml:evaluate@<shift>-<method>-<seed>```: configured, but its metrics file
-  is missing.
+* ``not run yet: `dvc repro pipelines/evaluate/dvc.yaml:evaluate@<shift>-<method>-<seed>```:
+  configured, but its metrics file is missing.
 
 A "—" under "paper" means the paper has no such row or prints no number there.
 
