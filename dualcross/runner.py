@@ -34,7 +34,11 @@ running at once. It does not replace DVC's bookkeeping, it drives it:
    stopped and how to resume, and exits 130. A stage is never left running on its own after the
    runner has gone (which a signal to the runner alone would otherwise do).
 
-The caching, ``dvc.lock`` and the MLflow records are exactly those of ``dvc repro`` (a second
+Stage names (or shell patterns of them) after the options limit a run to those stages and what
+they depend on, as ``dvc repro <targets>`` does: ``python -m dualcross.runner -j 2
+'evaluate@day2night-*'``.
+
+The caching, the lock files and the MLflow records are exactly those of ``dvc repro`` (a second
 run, or a plain ``dvc repro``, finds nothing to do).
 """
 from __future__ import annotations
@@ -107,6 +111,29 @@ def to_run(order: list[str], upstream: dict[str, set[str]], stale: set[str]) -> 
         if stage in stale or upstream[stage] & chosen:
             chosen.add(stage)
     return [s for s in order if s in chosen]
+
+
+def with_upstream(order: list[str], upstream: dict[str, set[str]], patterns: list[str]) -> set[str]:
+    """The stages whose names match one of ``patterns`` (shell-style: ``evaluate@day2night-*``; a
+    DVC address ``pipelines/<kind>/dvc.yaml:<name>`` counts as its name) and every stage they
+    depend on, what ``dvc repro <targets>`` would consider. ValueError naming a pattern that
+    matches no stage."""
+    from fnmatch import fnmatchcase
+    chosen: set[str] = set()
+    for pattern in patterns:
+        name = pattern.rpartition(":")[2] if ".yaml:" in pattern else pattern
+        found = {s for s in order if fnmatchcase(s, name)}
+        if not found:
+            raise ValueError(f"no stage of the pipeline matches {pattern!r} (stage names look like "
+                             f"'student@day2night-dualcross-0', 'evaluate@day2night-*', 'report')")
+        chosen |= found
+    todo = list(chosen)
+    while todo:
+        for up in upstream[todo.pop()]:
+            if up not in chosen:
+                chosen.add(up)
+                todo.append(up)
+    return chosen
 
 
 def chain_order(todo: list[str]) -> list[str]:
@@ -395,7 +422,7 @@ def _run_params_first(root: Path, env: dict) -> bool:
     return True
 
 
-def run(root: Path, jobs: int, dry: bool = False) -> int:
+def run(root: Path, jobs: int, dry: bool = False, targets: list[str] | None = None) -> int:
     from tqdm import tqdm
     os.chdir(root)
     if (root / "params.yaml").is_file():         # the run list of the chosen tables (dualcross.tables)
@@ -411,6 +438,11 @@ def run(root: Path, jobs: int, dry: bool = False) -> int:
     env = {**os.environ, "DVC_NO_ANALYTICS": "1", "MLFLOW_DISABLE_TELEMETRY": "true"}
     pipeline = pipeline_graph(root)
     order, upstream, address = pipeline.order, pipeline.upstream, pipeline.address
+    try:
+        scope = with_upstream(order, upstream, targets) if targets else set(order)
+    except ValueError as err:
+        print(f"runner: {err}", file=sys.stderr)
+        return 1
     gone = prune_lock(root, pipeline.by_lock(), dry)
     if gone:
         shown = ", ".join(gone[:5]) + (f", … ({len(gone) - 5} more)" if len(gone) > 5 else "")
@@ -422,9 +454,9 @@ def run(root: Path, jobs: int, dry: bool = False) -> int:
         if not _run_params_first(root, env):
             return 1
         stale = stale_stages(root, pipeline)
-    todo = chain_order(to_run(order, upstream, stale))
+    todo = chain_order([s for s in to_run(order, upstream, stale) if s in scope])
     if not todo:
-        print("runner: data and pipelines are up to date")
+        print("runner: data and pipelines are up to date" + (" for " + " ".join(targets) if targets else ""))
         print(where_to_look(root))
         return 0
     print("\n".join(plan_lines(todo, stale, jobs, read_durations(root / LOG_DIR))))
@@ -548,6 +580,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="print the plan and list the stages that would run; run nothing but the params stage "
                          "(when params.yaml changed: it only validates the file and writes what each stage reads)")
     ap.add_argument("--root", default=".", help="the repository (default: the working directory)")
+    ap.add_argument("targets", nargs="*", metavar="STAGE",
+                    help="only these stages and what they depend on, by name or shell pattern, as in "
+                         "'evaluate@day2night-*' (quote it); a DVC address with its dvc.yaml also works "
+                         "(default: the whole pipeline)")
     args = ap.parse_args(argv)
     if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
         # Started as `... &` from a script: the shell ignores SIGINT for it, and its stages would
@@ -555,7 +591,7 @@ def main(argv: list[str] | None = None) -> int:
         # after STOP_GRACE_S would). A handler, unlike SIG_IGN, is not passed on to the stages.
         signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
-        return run(Path(args.root).resolve(), max(1, args.jobs), args.dry)
+        return run(Path(args.root).resolve(), max(1, args.jobs), args.dry, args.targets)
     except KeyboardInterrupt:                    # before the main loop (which reports its own)
         print("\nrunner: interrupted before any stage but params started; nothing else ran", file=sys.stderr)
         return 130

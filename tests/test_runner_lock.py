@@ -92,3 +92,17 @@ def test_stages_of_a_second_dvc_yaml_run_by_name_lock_in_their_own_file_and_a_mo
     status = subprocess.run([sys.executable, "-m", "dvc", "status"], cwd=repo, env=env, capture_output=True,
                             text=True, check=True).stdout
     assert "up to date" in status, status
+
+
+def test_the_runner_given_a_stage_runs_it_and_what_it_needs_and_nothing_else(tiny_dvc_repo):
+    repo, env = tiny_dvc_repo.path, tiny_dvc_repo.env
+    (repo / "src.txt").write_text("src:")
+    chained = STAGE.format(name="c").replace("deps: [src.txt]", "deps: [src.txt, a.txt]")
+    (repo / "dvc.yaml").write_text("stages:" + STAGE.format(name="a") + STAGE.format(name="b") + chained)
+    out = runner(repo, env, "c")
+    assert "runner: a done" in out and "runner: c done" in out and "runner: b done" not in out, out
+    assert not (repo / "b.txt").exists() and set(lock_stages(repo)) == {"a", "c"}
+    assert "up to date for c" in runner(repo, env, "c")
+    done = subprocess.run([sys.executable, "-m", "dualcross.runner", "--root", str(repo), "d*"], cwd=REPO,
+                          env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 1 and "no stage of the pipeline matches 'd*'" in done.stderr

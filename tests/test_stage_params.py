@@ -1,7 +1,7 @@
 """The params stage: each stage kind's file changes exactly when a value it reads changes."""
 from __future__ import annotations
 
-
+import pytest
 import yaml
 
 from dualcross.config import resolve
@@ -87,6 +87,22 @@ def test_the_runner_starts_no_stage_whose_inputs_came_out_unchanged():
     assert needs_start("teacher@a", stale | {"teacher@a"}, upstream, inside, {"depth_gt": False})
     # an upstream stage not known to have finished unchanged counts as changed
     assert needs_start("teacher@a", stale, upstream, inside, {})
+
+
+def test_runner_targets_are_the_matching_stages_and_everything_they_depend_on():
+    from dualcross.runner import with_upstream
+    order = ["params", "world", "teacher@a-t-0", "student@a-x-0", "student@a-y-0", "evaluate@a-x-0",
+             "evaluate@a-y-0", "report"]
+    upstream = {"params": set(), "world": {"params"}, "teacher@a-t-0": {"world"},
+                "student@a-x-0": {"teacher@a-t-0"}, "student@a-y-0": {"world"},
+                "evaluate@a-x-0": {"student@a-x-0"}, "evaluate@a-y-0": {"student@a-y-0"},
+                "report": {"evaluate@a-x-0", "evaluate@a-y-0"}}
+    assert with_upstream(order, upstream, ["evaluate@a-y-*"]) == {"params", "world", "student@a-y-0", "evaluate@a-y-0"}
+    assert with_upstream(order, upstream, ["pipelines/student/dvc.yaml:student@a-x-0"]) == {
+        "params", "world", "teacher@a-t-0", "student@a-x-0"}                # a DVC address: its name
+    assert with_upstream(order, upstream, ["report"]) == set(order)
+    with pytest.raises(ValueError, match="no stage of the pipeline matches 'evaluate@b-\\*'"):
+        with_upstream(order, upstream, ["evaluate@a-x-0", "evaluate@b-*"])
 
 
 def test_lock_outputs_reads_each_stages_output_hashes(tmp_path):
