@@ -182,6 +182,7 @@ stages:
       - dualcross/config.py
       - dualcross/stage_params.py
       - dualcross/report
+      - dualcross/tables.py           # the run list's stages and files (the "not run yet" commands)
       - metrics/eval
       - plots/student
       - data/eval

@@ -20,7 +20,7 @@ project) when it is installed, else in pure Python. Measured side by side in one
   lock per stage kind: the root's, pipelines/teacher, student, evaluate, detection) against one
   lock holding every entry (the layout before), at the default's size and at the size
   ``tables: all`` gives (each kind's entries repeated under other names up to that kind's count
-  of runs, from dualcross.tables; 785 stages in all). Per layout it prints the update's seconds
+  of runs, from dualcross.tables; 786 stages in all, params included). Per layout it prints the update's seconds
   for each file and the sum over every stage of a run: each stage pays the update of its own
   file, at the file's full size (a re-run, or a fresh clone of a committed lock).
 
@@ -203,7 +203,7 @@ def main(argv: list[str] | None = None) -> int:
     total_all = sum(counts_all.values())
     for label, split in (
             ("default (this checkout's locks)", {f: (text, entries(text)) for f, text in texts.items()}),
-            (f"tables: all ({total_all} stages)",
+            (f"tables: all ({sum(n for f, n in counts_all.items() if f in texts)} of its {total_all} stages)",
              {f: (scaled_lock(texts[f], n), n) for f, n in counts_all.items() if n and f in texts})):
         stages = sum(n for _, n in split.values())
         single = {"one dvc.lock": (scaled_lock(lock, stages), stages)}

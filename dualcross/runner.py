@@ -18,7 +18,7 @@ running at once. It does not replace DVC's bookkeeping, it drives it:
    ``dvc --wait-for-lock repro --single-item <stage>`` (a stage of ``pipelines/<kind>/dvc.yaml``
    with its file, ``pipelines/student/dvc.yaml:student@...``; the runner's own messages, logs and
    timings use the stage name alone, which is unique across the files): DVC itself checks the stage, removes its
-   outputs, runs it, caches the outputs and writes its entry of ``dvc.lock``. DVC releases its
+   outputs, runs it, caches the outputs and writes its entry of its lock file. DVC releases its
    repository lock while a stage's command runs and takes per-path read/write locks, so
    independent stages run side by side; ``--wait-for-lock`` makes the short lock-holding parts
    queue instead of failing. When a stage's outputs come out with the hashes they had before (its
@@ -84,15 +84,17 @@ def pipeline_graph(root: Path) -> Pipeline:
     with Repo(str(root)) as repo:
         graph = repo.index.graph
         import networkx as nx
+        def name(s) -> str:              # a stage of a .dvc file (dvc add / import) has no name
+            return getattr(s, "name", None) or s.addressing
         address, lock = {}, {}
         for s in graph.nodes:
-            if s.name in address:
-                raise RuntimeError(f"runner: stage name {s.name!r} is in two dvc.yaml files ({address[s.name]}, "
+            if name(s) in address:
+                raise RuntimeError(f"runner: stage name {name(s)!r} is in two dvc.yaml files ({address[name(s)]}, "
                                    f"{s.addressing}); the runner names stages without their file")
-            address[s.name] = s.addressing
-            lock[s.name] = os.path.relpath(os.path.join(os.path.dirname(s.dvcfile.path), "dvc.lock"), root)
-        order = [s.name for s in reversed(list(nx.topological_sort(graph)))]
-        upstream = {s.name: {d.name for d in graph.successors(s)} for s in graph.nodes}
+            address[name(s)] = s.addressing
+            lock[name(s)] = os.path.relpath(os.path.join(os.path.dirname(s.dvcfile.path), "dvc.lock"), root)
+        order = [name(s) for s in reversed(list(nx.topological_sort(graph)))]
+        upstream = {name(s): {name(d) for d in graph.successors(s)} for s in graph.nodes}
     return Pipeline(order, upstream, address, lock)
 
 
@@ -113,16 +115,19 @@ def to_run(order: list[str], upstream: dict[str, set[str]], stale: set[str]) -> 
     return [s for s in order if s in chosen]
 
 
-def with_upstream(order: list[str], upstream: dict[str, set[str]], patterns: list[str]) -> set[str]:
-    """The stages whose names match one of ``patterns`` (shell-style: ``evaluate@day2night-*``; a
-    DVC address ``pipelines/<kind>/dvc.yaml:<name>`` counts as its name) and every stage they
-    depend on, what ``dvc repro <targets>`` would consider. ValueError naming a pattern that
-    matches no stage."""
+def with_upstream(order: list[str], upstream: dict[str, set[str]], patterns: list[str],
+                  address: dict[str, str] | None = None) -> set[str]:
+    """The stages that match one of ``patterns`` and every stage they depend on, what ``dvc repro
+    <targets>`` would consider. A pattern is shell-style and matches a stage name
+    (``evaluate@day2night-*``) or a DVC address (``pipelines/evaluate/dvc.yaml:evaluate@*``,
+    ``address``: {stage: its address}); a dvc.yaml path alone means all of its stages.
+    ValueError naming a pattern that matches no stage."""
     from fnmatch import fnmatchcase
+    address = address or {}
     chosen: set[str] = set()
     for pattern in patterns:
-        name = pattern.rpartition(":")[2] if ".yaml:" in pattern else pattern
-        found = {s for s in order if fnmatchcase(s, name)}
+        found = {s for s in order if fnmatchcase(s, pattern) or fnmatchcase(address.get(s, s), pattern)
+                 or address.get(s, s).startswith(pattern.rstrip("/") + ":")}
         if not found:
             raise ValueError(f"no stage of the pipeline matches {pattern!r} (stage names look like "
                              f"'student@day2night-dualcross-0', 'evaluate@day2night-*', 'report')")
@@ -439,7 +444,7 @@ def run(root: Path, jobs: int, dry: bool = False, targets: list[str] | None = No
     pipeline = pipeline_graph(root)
     order, upstream, address = pipeline.order, pipeline.upstream, pipeline.address
     try:
-        scope = with_upstream(order, upstream, targets) if targets else set(order)
+        scope = with_upstream(order, upstream, targets, address) if targets else set(order)
     except ValueError as err:
         print(f"runner: {err}", file=sys.stderr)
         return 1
@@ -568,7 +573,8 @@ def where_to_look(root: Path) -> str:
         url, command = "http://127.0.0.1:5000", "mlflow ui --backend-store-uri sqlite:///mlflow.db"
     lines += [f"  MLflow: {command}",
               f"          then open {url}",
-              "  Commit metrics/, plots/, reports/ and dvc.lock with the experiment: `dvc exp show` compares them."]
+              "  Commit metrics/, plots/, reports/ and the lock files (dvc.lock, pipelines/*/dvc.lock) with the "
+              "experiment: `dvc exp show` compares them."]
     return "\n".join(lines)
 
 
@@ -582,8 +588,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--root", default=".", help="the repository (default: the working directory)")
     ap.add_argument("targets", nargs="*", metavar="STAGE",
                     help="only these stages and what they depend on, by name or shell pattern, as in "
-                         "'evaluate@day2night-*' (quote it); a DVC address with its dvc.yaml also works "
-                         "(default: the whole pipeline)")
+                         "'evaluate@day2night-*' (quote it); a DVC address with its dvc.yaml, or a dvc.yaml "
+                         "alone (all its stages), also works (default: the whole pipeline)")
     args = ap.parse_args(argv)
     if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
         # Started as `... &` from a script: the shell ignores SIGINT for it, and its stages would

@@ -84,11 +84,21 @@ def test_stages_of_a_second_dvc_yaml_run_by_name_lock_in_their_own_file_and_a_mo
     sub = yaml.safe_load((repo / "pipelines" / "kind" / "dvc.lock").read_text())["stages"]
     assert set(sub) == {"b"} and (repo / "b.txt").read_text() == "src:b"
 
-    # a change upstream re-runs both, each named without its file, each in its own lock
+    # a root stage below b: it starts when b, in the other lock, comes out changed
+    below = STAGE.format(name="c").replace("deps: [src.txt]", "deps: [src.txt, b.txt]")
+    (repo / "dvc.yaml").write_text("stages:" + STAGE.format(name="a") + below)
+    runner(repo, env)
+
+    # a change upstream re-runs all three, each named without its file, each in its own lock
     (repo / "src.txt").write_text("new:")
+    out = runner(repo, env, "--dry")
+    assert "pipelines/kind/dvc.yaml:b" in out.splitlines() and "c" in out.splitlines()
+    out = runner(repo, env, "pipelines/kind/dvc.yaml")           # a dvc.yaml alone: its stages
+    assert "runner: b done" in out and "runner: c done" not in out, out
+    (repo / "src.txt").write_text("newer:")
     out = runner(repo, env)
-    assert "runner: a done" in out and "runner: b done" in out, out
-    assert (repo / "b.txt").read_text() == "new:b"
+    assert "runner: a done" in out and "runner: b done" in out and "runner: c done" in out, out
+    assert (repo / "b.txt").read_text() == "newer:b"
     status = subprocess.run([sys.executable, "-m", "dvc", "status"], cwd=repo, env=env, capture_output=True,
                             text=True, check=True).stdout
     assert "up to date" in status, status

@@ -98,9 +98,14 @@ def test_runner_targets_are_the_matching_stages_and_everything_they_depend_on():
                 "evaluate@a-x-0": {"student@a-x-0"}, "evaluate@a-y-0": {"student@a-y-0"},
                 "report": {"evaluate@a-x-0", "evaluate@a-y-0"}}
     assert with_upstream(order, upstream, ["evaluate@a-y-*"]) == {"params", "world", "student@a-y-0", "evaluate@a-y-0"}
-    assert with_upstream(order, upstream, ["pipelines/student/dvc.yaml:student@a-x-0"]) == {
-        "params", "world", "teacher@a-t-0", "student@a-x-0"}                # a DVC address: its name
     assert with_upstream(order, upstream, ["report"]) == set(order)
+    address = {s: (f"pipelines/{s.split('@')[0]}/dvc.yaml:{s}" if "@" in s else s) for s in order}
+    assert with_upstream(order, upstream, ["pipelines/student/dvc.yaml:student@a-x-0"], address) == {
+        "params", "world", "teacher@a-t-0", "student@a-x-0"}                # a DVC address
+    with pytest.raises(ValueError):                       # the right name in the wrong file matches nothing
+        with_upstream(order, upstream, ["pipelines/teacher/dvc.yaml:student@a-x-0"], address)
+    assert with_upstream(order, upstream, ["pipelines/student/dvc.yaml"], address) == {
+        "params", "world", "teacher@a-t-0", "student@a-x-0", "student@a-y-0"}  # a dvc.yaml: all its stages
     with pytest.raises(ValueError, match="no stage of the pipeline matches 'evaluate@b-\\*'"):
         with_upstream(order, upstream, ["evaluate@a-x-0", "evaluate@b-*"])
 
