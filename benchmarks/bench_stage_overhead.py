@@ -87,21 +87,19 @@ def lock_texts() -> dict[str, str]:
 
 def kind_counts_of_all() -> dict[str, int]:
     """{lock file: how many stages ``tables: all`` puts in it} (params.yaml with tables: all, and
-    the world's sweeps that table asks for)."""
+    the world's sweeps that table asks for): a stage per item of each ``foreach: ${runs.<key>}``
+    of each dvc.yaml, one for a stage without a foreach."""
     import yaml
-    from dualcross.tables import STAGE_FILES, runs_of_params
+    from dualcross.tables import runs_of_params
     raw = yaml.safe_load((REPO / "params.yaml").read_text())
     raw["tables"], raw["world"]["sweeps_per_keyframe"] = ["all"], max(4, raw["world"]["sweeps_per_keyframe"])
     runs = runs_of_params(raw)
-    kinds = {"teacher": "teacher", "student": "student", "evaluate": "evaluate", "det_labels": "det_labels",
-             "train_det": "train_det", "evaluate_det": "evaluate_det", "cache": "depth_gt_sweeps",
-             "world_severity": "world_severity", "cache_severity": "depth_gt_severity"}
     counts: dict[str, int] = {}
-    for key, stage in kinds.items():
-        file = STAGE_FILES.get(stage, "dvc.yaml").replace("dvc.yaml", "dvc.lock")
-        counts[file] = counts.get(file, 0) + len(runs.get(key, {}))
-    root = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]
-    counts["dvc.lock"] += sum(1 for stage in root.values() if "foreach" not in stage)
+    for path in [REPO / "dvc.yaml", *sorted((REPO / "pipelines").glob("*/dvc.yaml"))]:
+        lock = str(path.relative_to(REPO).with_name("dvc.lock"))
+        for stage in yaml.safe_load(path.read_text())["stages"].values():
+            key = stage.get("foreach", "").removeprefix("${runs.").removesuffix("}")
+            counts[lock] = counts.get(lock, 0) + (len(runs[key]) if key else 1)
     return counts
 
 
