@@ -1,0 +1,159 @@
+"""Check that committed results reproduce to the bit: ``python -m dualcross.reprocheck 'evaluate@day2night-*-0'``.
+
+The check a reader of the results would make, done for them:
+
+1. clone the repository's HEAD afresh (``.dvc/tmp/reprocheck/<commit>`` unless ``--dir``), with
+   an empty DVC cache and run-cache and its own MLflow store, so nothing can be restored instead
+   of computed;
+2. delete, in the clone, the git-tracked outputs of the chosen stages (metrics, curves), so that
+   a stage that did not run cannot pass by its committed file;
+3. run the chosen stages and everything they depend on there with the runner
+   (``python -m dualcross.runner -j N <targets>``: world, split, depth-GT cache, teachers,
+   students, evaluations);
+4. compare every output hash each of those stages wrote into the clone's lock files with the
+   commit's lock files, check ``dvc status`` of the clone is clean for them and that every
+   git-tracked file in the clone is byte-identical to the commit.
+
+It exits 0 when everything is identical and 1 listing each stage and output that differs. The
+same commit gives the same bytes only on the same kind of machine (``precision: auto`` picks bf16
+or fp32 from the CPU, and other CPUs round differently): the check prints the CPU's bf16 support
+beside the result, and the commit's ``metrics/eval/*.json`` say which precision made them.
+The clone is removed after a passing check (``--keep`` keeps it) and kept after a failing one.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+from dualcross.runner import LOCK_GLOBS, lock_outputs, pipeline_graph, stale_stages, with_upstream
+
+CLONE_DIR = Path(".dvc") / "tmp" / "reprocheck"
+
+
+def _git(root: Path, *args: str) -> str:
+    return subprocess.run(["git", "-C", str(root), *args], check=True, capture_output=True,
+                          text=True).stdout
+
+
+def committed_outputs(root: Path, rev: str = "HEAD") -> dict[str, tuple]:
+    """{stage: its outputs' (path, hash) pairs} from the lock files as committed at ``rev``."""
+    import yaml
+    found: dict[str, tuple] = {}
+    tracked = _git(root, "ls-tree", "-r", "--name-only", rev).splitlines()
+    from fnmatch import fnmatchcase
+    for path in tracked:
+        if not any(fnmatchcase(path, pattern) for pattern in LOCK_GLOBS):
+            continue
+        stages = (yaml.safe_load(_git(root, "show", f"{rev}:{path}")) or {}).get("stages", {})
+        for name, entry in stages.items():
+            found[name] = tuple(sorted((o["path"], o.get("md5")) for o in entry.get("outs", [])))
+    return found
+
+
+def compare(committed: dict[str, tuple], fresh: dict[str, tuple], stages: list[str]) -> list[str]:
+    """One line per stage of ``stages`` whose outputs in ``fresh`` differ from ``committed``
+    (a missing entry on either side is a difference too)."""
+    lines = []
+    for stage in stages:
+        if stage not in committed:
+            lines.append(f"{stage}: not in the commit's lock files (the results were committed without it)")
+            continue
+        if stage not in fresh:
+            lines.append(f"{stage}: the fresh run wrote no lock entry")
+            continue
+        old, new = dict(committed[stage]), dict(fresh[stage])
+        for path in sorted(set(old) | set(new)):
+            if old.get(path) != new.get(path):
+                lines.append(f"{stage}: {path}: committed {old.get(path)}, fresh {new.get(path)}")
+    return lines
+
+
+def cpu_bf16() -> str:
+    """What the CPU offers bf16 (what ``precision: auto`` reads), for the report line."""
+    try:
+        flags = set(Path("/proc/cpuinfo").read_text().split())
+    except OSError:
+        return "unknown CPU flags"
+    return ("AMX" if "amx_tile" in flags else "AVX512-BF16, no AMX" if "avx512_bf16" in flags
+            else "no native bf16")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("targets", nargs="+", metavar="STAGE",
+                    help="the stages to reproduce, as the runner takes them ('evaluate@day2night-*-0', quoted); "
+                         "what they depend on runs too")
+    ap.add_argument("-j", "--jobs", type=int, default=max(1, os.cpu_count() or 1), help="stages at once")
+    ap.add_argument("--dir", type=Path, default=None,
+                    help=f"where to clone (default {CLONE_DIR}/<commit> in this repository; it must not exist)")
+    ap.add_argument("--keep", action="store_true", help="keep the clone after a passing check")
+    args = ap.parse_args(argv)
+
+    root = Path(_git(Path.cwd(), "rev-parse", "--show-toplevel").strip())
+    rev = _git(root, "rev-parse", "HEAD").strip()
+    clone = args.dir or root / CLONE_DIR / rev[:12]
+    if clone.exists():
+        print(f"reprocheck: {clone} exists; remove it (a fresh clone is the point) or pass --dir", file=sys.stderr)
+        return 2
+    dirty = [line for line in _git(root, "status", "--porcelain", "--untracked-files=no").splitlines()]
+    if dirty:
+        print(f"reprocheck: note: the working tree differs from HEAD in {len(dirty)} tracked file(s); "
+              f"the check is of the commit {rev[:12]}, not of them")
+    clone.parent.mkdir(parents=True, exist_ok=True)
+    subprocess.run(["git", "clone", "--quiet", "--no-checkout", str(root), str(clone)], check=True)
+    subprocess.run(["git", "-C", str(clone), "checkout", "--quiet", "--detach", rev], check=True)
+
+    pipeline = pipeline_graph(clone)
+    try:
+        chain = with_upstream(pipeline.order, pipeline.upstream, args.targets, pipeline.address)
+    except ValueError as err:
+        print(f"reprocheck: {err}", file=sys.stderr)
+        return 2
+    stages = [s for s in pipeline.order if s in chain]
+    committed = committed_outputs(root, rev)
+    tracked = set(_git(clone, "ls-files").splitlines())
+    removed = 0
+    for stage in stages:
+        for path, _ in committed.get(stage, ()):
+            for file in [f for f in tracked if f == path or f.startswith(path.rstrip("/") + "/")]:
+                (clone / file).unlink(missing_ok=True)
+                removed += 1
+    print(f"reprocheck: commit {rev[:12]}, {len(stages)} stage(s) to reproduce in {os.path.relpath(clone, root)} "
+          f"(CPU: {cpu_bf16()}); deleted their {removed} git-tracked output file(s) there first")
+
+    env = {**os.environ, "PATH": os.path.dirname(sys.executable) + os.pathsep + os.environ.get("PATH", "")}
+    env.pop("MLFLOW_TRACKING_URI", None)         # the clone's own store: a check adds no runs to the user's
+    env.pop("DVC_ROOT", None)
+    rc = subprocess.run([sys.executable, "-m", "dualcross.runner", "-j", str(max(1, args.jobs)), *args.targets],
+                        cwd=clone, env=env).returncode
+    if rc != 0:
+        print(f"reprocheck: the run in the clone failed (exit {rc}); the clone is kept in "
+              f"{os.path.relpath(clone, root)}", file=sys.stderr)
+        return rc
+
+    problems = compare(committed, lock_outputs(clone), stages)
+    stale = sorted(stale_stages(clone, pipeline_graph(clone)) & chain)
+    problems += [f"{stage}: dvc status says it is not up to date in the clone" for stage in stale]
+    # The lock files are compared by hash above: DVC may rewrite an identical entry in another order.
+    changed = [line[3:] for line in _git(clone, "status", "--porcelain", "--untracked-files=no").splitlines()
+               if not line[3:].endswith("dvc.lock")]
+    problems += [f"{path}: differs from the commit (git status in the clone)" for path in changed]
+    outputs = sum(len(committed.get(s, ())) for s in stages)
+    if problems:
+        print(f"reprocheck: NOT reproduced: {len(problems)} difference(s) in {len(stages)} stage(s):")
+        print("\n".join("  " + line for line in problems))
+        print(f"reprocheck: the clone is kept in {os.path.relpath(clone, root)}")
+        return 1
+    print(f"reprocheck: reproduced: {len(stages)} stage(s), {outputs} output hash(es) equal to commit {rev[:12]}'s "
+          f"lock files, dvc status clean, every git-tracked file byte-identical (CPU: {cpu_bf16()})")
+    if not args.keep:
+        shutil.rmtree(clone)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

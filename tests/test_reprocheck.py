@@ -1,0 +1,73 @@
+"""``python -m dualcross.reprocheck``: a fresh clone of HEAD re-runs stages and every output hash
+is compared with the commit's lock files; a stage whose bytes depend on chance fails the check."""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+from dualcross.reprocheck import compare
+
+PIPELINE = """stages:
+  same:
+    cmd: python -c "import json; open('same.txt', 'w').write(open('src.txt').read() * 2); json.dump(dict(x=1), open('m.json', 'w'))"
+    deps: [src.txt]
+    outs: [same.txt]
+    metrics: [{m.json: {cache: false}}]
+  chance:
+    cmd: python -c "import os; open('chance.txt', 'w').write(open('same.txt').read() + os.urandom(8).hex())"
+    deps: [same.txt]
+    outs: [chance.txt]
+"""
+
+
+def check(repo: Path, env: dict, clone: Path, *targets: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "dualcross.reprocheck", "-j", "1", "--dir", str(clone), *targets],
+                          cwd=repo, env=env, capture_output=True, text=True, timeout=300)
+
+
+def test_compare_names_each_output_that_differs_and_missing_entries():
+    committed = {"a": (("x.txt", "1"), ("y.txt", "2")), "b": (("z.txt", "3"),)}
+    assert compare(committed, committed, ["a", "b"]) == []
+    lines = compare(committed, {"a": (("x.txt", "1"), ("y.txt", "9"))}, ["a", "b", "c"])
+    assert lines == ["a: y.txt: committed 2, fresh 9", "b: the fresh run wrote no lock entry",
+                     "c: not in the commit's lock files (the results were committed without it)"]
+
+
+def test_a_deterministic_chain_reproduces_and_a_chance_output_is_named(tiny_dvc_repo, tmp_path):
+    repo, env = tiny_dvc_repo.path, tiny_dvc_repo.env
+    (repo / "dvc.yaml").write_text(PIPELINE)
+    (repo / "src.txt").write_text("src:")
+    subprocess.run([sys.executable, "-m", "dvc", "repro", "-q"], cwd=repo, env=env, check=True, capture_output=True)
+    subprocess.run(["git", "add", "-A"], cwd=repo, env=env, check=True)
+    subprocess.run(["git", "commit", "-q", "-m", "results"], cwd=repo, env=env, check=True)
+
+    done = check(repo, env, tmp_path / "clone-same", "same")
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "reproduced: 1 stage(s), 2 output hash(es) equal" in done.stdout
+    assert "deleted their 1 git-tracked output file(s)" in done.stdout      # m.json: it must be rewritten
+    assert not (tmp_path / "clone-same").exists()                           # removed after a pass
+
+    done = check(repo, env, tmp_path / "clone-chance", "chance")
+    assert done.returncode == 1, done.stdout + done.stderr
+    assert "NOT reproduced: 1 difference(s) in 2 stage(s)" in done.stdout
+    assert "  chance: chance.txt: committed " in done.stdout and "same:" not in done.stdout.split("NOT")[1]
+    assert (tmp_path / "clone-chance" / "dvc.yaml").is_file()               # kept for a look
+
+    done = check(repo, env, tmp_path / "clone-chance", "chance")
+    assert done.returncode == 2 and "exists" in done.stderr                 # never a stale clone
+
+
+def test_a_git_tracked_output_that_changes_is_named(tiny_dvc_repo, tmp_path):
+    """A metric file committed by hand after the run (not what the stage writes) fails the check."""
+    repo, env = tiny_dvc_repo.path, tiny_dvc_repo.env
+    (repo / "dvc.yaml").write_text(PIPELINE)
+    (repo / "src.txt").write_text("src:")
+    subprocess.run([sys.executable, "-m", "dvc", "repro", "-q", "same"], cwd=repo, env=env, check=True,
+                   capture_output=True)
+    (repo / "m.json").write_text('{"x": 2}')
+    subprocess.run(["git", "add", "-A"], cwd=repo, env=env, check=True)
+    subprocess.run(["git", "commit", "-q", "-m", "edited metric"], cwd=repo, env=env, check=True)
+    done = check(repo, env, tmp_path / "clone", "same")
+    assert done.returncode == 1, done.stdout + done.stderr
+    assert "m.json: differs from the commit" in done.stdout
