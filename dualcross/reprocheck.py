@@ -32,6 +32,8 @@ from pathlib import Path
 from dualcross.runner import LOCK_GLOBS, lock_outputs, pipeline_graph, stale_stages, with_upstream
 
 CLONE_DIR = Path(".dvc") / "tmp" / "reprocheck"
+ENV_DROPPED_PREFIXES = ("DVC_", "MLFLOW_", "DUALCROSS_")
+ENV_DROPPED = {"PYTHONPATH", "PYTHONSAFEPATH", "PYTHONHOME", "CUBLAS_WORKSPACE_CONFIG"}
 
 
 def _git(root: Path, *args: str) -> str:
@@ -39,19 +41,35 @@ def _git(root: Path, *args: str) -> str:
                           text=True).stdout
 
 
-def committed_outputs(root: Path, rev: str = "HEAD") -> dict[str, tuple]:
-    """{stage: its outputs' (path, hash) pairs} from the lock files as committed at ``rev``."""
+def committed_outputs(root: Path, rev: str = "HEAD") -> dict[str, dict[str, tuple]]:
+    """{lock file: {stage: its outputs' (path, hash) pairs}} of the lock files as committed at ``rev``."""
     import yaml
-    found: dict[str, tuple] = {}
-    tracked = _git(root, "ls-tree", "-r", "--name-only", rev).splitlines()
     from fnmatch import fnmatchcase
-    for path in tracked:
-        if not any(fnmatchcase(path, pattern) for pattern in LOCK_GLOBS):
-            continue
-        stages = (yaml.safe_load(_git(root, "show", f"{rev}:{path}")) or {}).get("stages", {})
-        for name, entry in stages.items():
-            found[name] = tuple(sorted((o["path"], o.get("md5")) for o in entry.get("outs", [])))
+    found: dict[str, dict[str, tuple]] = {}
+    for path in _git(root, "ls-tree", "-r", "--name-only", rev).splitlines():
+        if any(fnmatchcase(path, pattern) for pattern in LOCK_GLOBS):
+            stages = (yaml.safe_load(_git(root, "show", f"{rev}:{path}")) or {}).get("stages", {})
+            found[path] = {name: tuple(sorted((o["path"], o.get("md5")) for o in entry.get("outs", [])))
+                           for name, entry in stages.items()}
     return found
+
+
+def of_stages(entries: dict[str, dict[str, tuple]], lock_of: dict[str, str], stages: list[str]) -> dict[str, tuple]:
+    """{stage: outputs} of ``stages``, each read from its own lock file only (``lock_of``: {stage:
+    lock file}), so that a stale entry of the same name left in another lock file counts for nothing."""
+    return {s: entries[lock_of[s]][s] for s in stages if s in entries.get(lock_of[s], {})}
+
+
+def forget(clone: Path, lock_of: dict[str, str], stages: list[str]) -> None:
+    """Drop the entries of ``stages`` from the clone's lock files, so that only a stage that really
+    ran there has an entry to compare (and the runner never skips one as unchanged)."""
+    from dvc.utils.serialize import modify_yaml   # DVC's own lock writer: its format, unchanged
+    for lock in sorted({lock_of[s] for s in stages}):
+        if (clone / lock).is_file():
+            with modify_yaml(str(clone / lock)) as data:
+                for stage in stages:
+                    if lock_of[stage] == lock:
+                        (data.get("stages") or {}).pop(stage, None)
 
 
 def compare(committed: dict[str, tuple], fresh: dict[str, tuple], stages: list[str]) -> list[str]:
@@ -106,6 +124,16 @@ def main(argv: list[str] | None = None) -> int:
     clone.parent.mkdir(parents=True, exist_ok=True)
     subprocess.run(["git", "clone", "--quiet", "--no-checkout", str(root), str(clone)], check=True)
     subprocess.run(["git", "-C", str(clone), "checkout", "--quiet", "--detach", rev], check=True)
+    # Its own empty cache whatever the global, system or committed DVC config says (a shared cache
+    # would let DVC check the data stages out of it instead of computing them). The runner never
+    # pulls, so a configured remote is not read.
+    (clone / ".dvc" / "config.local").write_text("[cache]\n    dir = cache\n")
+    from dvc.repo import Repo
+    with Repo(str(clone)) as repo:
+        cache = Path(repo.cache.local.path).resolve()
+    if not cache.is_relative_to(clone.resolve()) or (cache.exists() and any(cache.iterdir())):
+        print(f"reprocheck: the clone's DVC cache {cache} is not a new folder inside it", file=sys.stderr)
+        return 2
 
     pipeline = pipeline_graph(clone)
     try:
@@ -114,7 +142,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"reprocheck: {err}", file=sys.stderr)
         return 2
     stages = [s for s in pipeline.order if s in chain]
-    committed = committed_outputs(root, rev)
+    committed = of_stages(committed_outputs(root, rev), pipeline.lock, stages)
+    forget(clone, pipeline.lock, stages)
     tracked = set(_git(clone, "ls-files").splitlines())
     removed = 0
     for stage in stages:
@@ -125,9 +154,11 @@ def main(argv: list[str] | None = None) -> int:
     print(f"reprocheck: commit {rev[:12]}, {len(stages)} stage(s) to reproduce in {os.path.relpath(clone, root)} "
           f"(CPU: {cpu_bf16()}); deleted their {removed} git-tracked output file(s) there first")
 
-    env = {**os.environ, "PATH": os.path.dirname(sys.executable) + os.pathsep + os.environ.get("PATH", "")}
-    env.pop("MLFLOW_TRACKING_URI", None)         # the clone's own store: a check adds no runs to the user's
-    env.pop("DVC_ROOT", None)
+    # The caller's settings stay out: DVC's and MLflow's (the clone's own cache and store: a check adds
+    # no runs to the user's), this project's, and Python's import path (the clone's code runs).
+    env = {k: v for k, v in os.environ.items()
+           if not k.startswith(ENV_DROPPED_PREFIXES) and k not in ENV_DROPPED}
+    env["PATH"] = os.path.dirname(sys.executable) + os.pathsep + os.environ.get("PATH", "")
     rc = subprocess.run([sys.executable, "-m", "dualcross.runner", "-j", str(max(1, args.jobs)), *args.targets],
                         cwd=clone, env=env).returncode
     if rc != 0:
@@ -135,12 +166,13 @@ def main(argv: list[str] | None = None) -> int:
               f"{os.path.relpath(clone, root)}", file=sys.stderr)
         return rc
 
-    problems = compare(committed, lock_outputs(clone), stages)
+    fresh = {lock: lock_outputs(clone, [lock]) for lock in set(pipeline.lock.values())}
+    problems = compare(committed, of_stages(fresh, pipeline.lock, stages), stages)
     stale = sorted(stale_stages(clone, pipeline_graph(clone)) & chain)
     problems += [f"{stage}: dvc status says it is not up to date in the clone" for stage in stale]
     # The lock files are compared by hash above: DVC may rewrite an identical entry in another order.
-    changed = [line[3:] for line in _git(clone, "status", "--porcelain", "--untracked-files=no").splitlines()
-               if not line[3:].endswith("dvc.lock")]
+    changed = [entry[3:] for entry in _git(clone, "status", "--porcelain", "-z", "--untracked-files=no").split("\0")
+               if entry and not entry[3:].endswith("dvc.lock")]
     problems += [f"{path}: differs from the commit (git status in the clone)" for path in changed]
     outputs = sum(len(committed.get(s, ())) for s in stages)
     if problems:

@@ -71,3 +71,21 @@ def test_a_git_tracked_output_that_changes_is_named(tiny_dvc_repo, tmp_path):
     done = check(repo, env, tmp_path / "clone", "same")
     assert done.returncode == 1, done.stdout + done.stderr
     assert "m.json: differs from the commit" in done.stdout
+
+
+def test_forget_drops_only_the_chosen_entries_and_of_stages_reads_each_stage_from_its_own_lock(tmp_path):
+    """A stage that did not run in the clone keeps no committed entry to pass by, and a stale
+    entry of the same name left in another lock file is not read."""
+    import yaml
+
+    from dualcross.reprocheck import forget, of_stages
+    (tmp_path / "pipelines" / "k").mkdir(parents=True)
+    lock = {"schema": "2.0", "stages": {"a": {"cmd": "x", "outs": [{"path": "a.txt", "md5": "1"}]},
+                                        "b": {"cmd": "y", "outs": [{"path": "b.txt", "md5": "2"}]}}}
+    (tmp_path / "pipelines" / "k" / "dvc.lock").write_text(yaml.safe_dump(lock))
+    forget(tmp_path, {"a": "pipelines/k/dvc.lock", "b": "pipelines/k/dvc.lock"}, ["a"])
+    assert set(yaml.safe_load((tmp_path / "pipelines" / "k" / "dvc.lock").read_text())["stages"]) == {"b"}
+
+    entries = {"dvc.lock": {"a": (("a.txt", "old"),)}, "pipelines/k/dvc.lock": {"a": (("a.txt", "1"),)}}
+    assert of_stages(entries, {"a": "pipelines/k/dvc.lock"}, ["a"]) == {"a": (("a.txt", "1"),)}
+    assert of_stages({"dvc.lock": entries["dvc.lock"]}, {"a": "pipelines/k/dvc.lock"}, ["a"]) == {}
