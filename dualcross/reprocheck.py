@@ -29,7 +29,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from dualcross.runner import LOCK_GLOBS, lock_outputs, pipeline_graph, stale_stages, with_upstream
+from dualcross.runner import LOCK_GLOBS, lock_entries_of, lock_outputs, pipeline_graph, stale_stages, with_upstream
 
 CLONE_DIR = Path(".dvc") / "tmp" / "reprocheck"
 ENV_DROPPED_PREFIXES = ("DVC_", "MLFLOW_", "DUALCROSS_")
@@ -43,15 +43,10 @@ def _git(root: Path, *args: str) -> str:
 
 def committed_outputs(root: Path, rev: str = "HEAD") -> dict[str, dict[str, tuple]]:
     """{lock file: {stage: its outputs' (path, hash) pairs}} of the lock files as committed at ``rev``."""
-    import yaml
     from fnmatch import fnmatchcase
-    found: dict[str, dict[str, tuple]] = {}
-    for path in _git(root, "ls-tree", "-r", "--name-only", rev).splitlines():
-        if any(fnmatchcase(path, pattern) for pattern in LOCK_GLOBS):
-            stages = (yaml.safe_load(_git(root, "show", f"{rev}:{path}")) or {}).get("stages", {})
-            found[path] = {name: tuple(sorted((o["path"], o.get("md5")) for o in entry.get("outs", [])))
-                           for name, entry in stages.items()}
-    return found
+    return {path: lock_entries_of(_git(root, "show", f"{rev}:{path}"))
+            for path in _git(root, "ls-tree", "-r", "--name-only", rev).splitlines()
+            if any(fnmatchcase(path, pattern) for pattern in LOCK_GLOBS)}
 
 
 def of_stages(entries: dict[str, dict[str, tuple]], lock_of: dict[str, str], stages: list[str]) -> dict[str, tuple]:
@@ -91,13 +86,12 @@ def compare(committed: dict[str, tuple], fresh: dict[str, tuple], stages: list[s
 
 
 def cpu_bf16() -> str:
-    """What the CPU offers bf16 (what ``precision: auto`` reads), for the report line."""
-    try:
-        flags = set(Path("/proc/cpuinfo").read_text().split())
-    except OSError:
-        return "unknown CPU flags"
-    return ("AMX" if "amx_tile" in flags else "AVX512-BF16, no AMX" if "avx512_bf16" in flags
-            else "no native bf16")
+    """Which native bf16 this CPU has, probed as ``precision: auto`` probes it (dualcross.runtime)."""
+    import torch
+    from dualcross.runtime import cpu_supports_bf16
+    if not cpu_supports_bf16():
+        return "no native bf16"
+    return "AMX" if torch.cpu._is_amx_tile_supported() else "AVX512-BF16, no AMX"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -151,8 +145,9 @@ def main(argv: list[str] | None = None) -> int:
             for file in [f for f in tracked if f == path or f.startswith(path.rstrip("/") + "/")]:
                 (clone / file).unlink(missing_ok=True)
                 removed += 1
+    cpu = cpu_bf16()
     print(f"reprocheck: commit {rev[:12]}, {len(stages)} stage(s) to reproduce in {os.path.relpath(clone, root)} "
-          f"(CPU: {cpu_bf16()}); deleted their {removed} git-tracked output file(s) there first")
+          f"(CPU: {cpu}); deleted their {removed} git-tracked output file(s) there first")
 
     # The caller's settings stay out: DVC's and MLflow's (the clone's own cache and store: a check adds
     # no runs to the user's), this project's, and Python's import path (the clone's code runs).
@@ -181,7 +176,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"reprocheck: the clone is kept in {os.path.relpath(clone, root)}")
         return 1
     print(f"reprocheck: reproduced: {len(stages)} stage(s), {outputs} output hash(es) equal to commit {rev[:12]}'s "
-          f"lock files, dvc status clean, every git-tracked file byte-identical (CPU: {cpu_bf16()})")
+          f"lock files, dvc status clean, every git-tracked file byte-identical (CPU: {cpu})")
     if not args.keep:
         shutil.rmtree(clone)
     return 0

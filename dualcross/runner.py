@@ -175,17 +175,21 @@ def lock_files(root: Path) -> list[Path]:
     return [path for pattern in LOCK_GLOBS for path in sorted(root.glob(pattern)) if path.is_file()]
 
 
-def _lock_entries(path: Path) -> dict[str, tuple]:
-    """{stage: its outputs' (path, hash) pairs} of one lock file. Read while other DVC processes
-    may write the file: a partial read is retried."""
+def lock_entries_of(text: str) -> dict[str, tuple]:
+    """{stage: its outputs' (path, hash) pairs, sorted} of a lock file's text."""
     import yaml
-    loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+    stages = (yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader)) or {}).get("stages", {})
+    return {name: tuple(sorted((o["path"], o.get("md5")) for o in entry.get("outs", [])))
+            for name, entry in stages.items()}
+
+
+def _lock_entries(path: Path) -> dict[str, tuple]:
+    """:func:`lock_entries_of` one lock file. Read while other DVC processes may write the file:
+    a partial read is retried."""
+    import yaml
     for attempt in range(20):
         try:
-            text = path.read_text() if path.is_file() else ""
-            stages = (yaml.load(text, Loader=loader) or {}).get("stages", {})
-            return {name: tuple(sorted((o["path"], o.get("md5")) for o in entry.get("outs", [])))
-                    for name, entry in stages.items()}
+            return lock_entries_of(path.read_text() if path.is_file() else "")
         except (yaml.YAMLError, AttributeError, KeyError, TypeError):
             time.sleep(0.2 * (attempt + 1))
     raise RuntimeError(f"runner: cannot read {path} (it stayed malformed for several seconds)")
