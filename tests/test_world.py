@@ -178,3 +178,38 @@ def test_val_scenes_are_driven_in_the_held_out_region(smoke_world, nusc):
             assert lo <= pose["translation"][0] <= hi, (scene["name"], pose["translation"])
             token = sample["next"]
     assert regions["val"][0] - regions["train"][1] >= 2 * half
+
+
+def test_more_sweeps_keep_the_images_the_shared_sweeps_and_the_cache(smoke_world, tmp_path):
+    """A world written with 4 LiDAR sweeps per key frame (table lidar_density) instead of the
+    smoke profile's 2 has byte-identical camera images, key-frame LiDAR and the sweeps both write,
+    only more sweeps; and its depth-GT cache (depth_gt.nsweeps of them) is byte-identical, so
+    choosing lidar_density re-runs the world and depth_gt but no training of the other tables."""
+    import hashlib
+
+    import yaml
+
+    from stages import depth_gt, world
+    raw = yaml.safe_load(smoke_world.params.read_text())
+    assert raw["profiles"]["smoke"]["world"]["sweeps_per_keyframe"] == 2
+    raw["profiles"]["smoke"]["world"]["sweeps_per_keyframe"] = 4
+    params = tmp_path / "params.yaml"
+    params.write_text(yaml.safe_dump(raw, sort_keys=False))
+    w, c = tmp_path / "world", tmp_path / "cache"
+    assert world.main(["--params", str(params), "--out", str(w)]) == 0
+
+    def files(root, part):
+        return {p.relative_to(root): p.read_bytes() for p in root.rglob("*") if p.is_file() and part in p.parts}
+    for part in ("samples", "sweeps"):
+        two, four = files(smoke_world.world, part), files(w, part)
+        assert two and set(two) <= set(four)
+        assert [k for k in two if two[k] != four[k]] == []
+        if part == "sweeps":
+            assert len(four) > len(two)           # the extra sweeps are there
+    assert depth_gt.main(["--params", str(params), "--world", str(w), "--splits", str(smoke_world.splits),
+                          "--out", str(c)]) == 0
+
+    def digest(root):
+        return {p.relative_to(root): hashlib.sha256(p.read_bytes()).hexdigest()
+                for p in sorted(root.rglob("*")) if p.is_file()}
+    assert digest(c) == digest(smoke_world.cache)

@@ -160,7 +160,12 @@ def render_scene(job: SceneJob, scene: Scene, scenery: Scenery, rig: Rig, sample
             t = t_key - j * SWEEP_DT
             boxes, dyn, n_static = frame_boxes(t)
             global_T_lidar = _ego_T(scene, t) @ rig.lidar.ego_T_lidar
-            pts, counts = sweep(rig.lidar, global_T_lidar, boxes, scenery.ground, job.rain, rng)
+            # Each sweep draws from a generator of its own (scene, key frame, sweep), not from the
+            # camera's stream: so the number of sweeps written changes neither the images nor
+            # the sweeps both counts write, and a world with more sweeps (table lidar_density)
+            # keeps the default's images, key-frame LiDAR and depth-GT cache.
+            sweep_rng = np.random.default_rng([job.seed, job.index, 2, k, j])
+            pts, counts = sweep(rig.lidar, global_T_lidar, boxes, scenery.ground, job.rain, sweep_rng)
             ts = job.t0_us + int(round(t * 1e6))
             fname = layout.lidar(job, j == 0, ts)
             (root / fname).parent.mkdir(parents=True, exist_ok=True)
