@@ -151,7 +151,8 @@ def _load_teacher(method: Method, teacher_dir: Path | None, params: Params,
                                                params.labels.classes)
     if not same:
         raise ValueError(f"the teacher in {teacher_dir} was trained with another BEV decoder, heads, grid or "
-                         f"classes than params; retrain it (dvc repro teacher)")
+                         f"classes than params; retrain it (dvc repro pipelines/teacher/dvc.yaml:teacher@{Path(teacher_dir).name}, or "
+                         f"python -m dualcross.runner 'teacher@{Path(teacher_dir).name}')")
     return teacher, info
 
 
@@ -168,7 +169,8 @@ def _load_depth_net(method: Method, depth_dir: Path | None, params: Params, seed
         (params.model, params.grid.dbound, params.data.final_dim)
     if not same or len(depth.members) != len(network.members):
         raise ValueError(f"the depth network in {depth_dir} was trained with another model, grid.dbound or "
-                         f"data.final_dim than params; retrain it (dvc repro teacher)")
+                         f"data.final_dim than params; retrain it (dvc repro pipelines/teacher/dvc.yaml:teacher@{Path(depth_dir).name}, "
+                         f"or python -m dualcross.runner 'teacher@{Path(depth_dir).name}')")
     for member, source in zip(network.members, depth.members):
         member.depth_encoder.load_state_dict(source.encoder.state_dict(), strict=True)
     return info
