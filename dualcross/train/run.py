@@ -136,6 +136,14 @@ def _load_run_of(method: Method, needed: str, run_dir: Path, params: Params, see
     return network, run_params, info
 
 
+def _retrain(run_dir: Path) -> str:
+    """The command that retrains the teacher-stage run in ``run_dir`` (its stage is teacher@<folder
+    name>, addressed by dualcross.tables, which knows the dvc.yaml it is in)."""
+    from dualcross.tables import stage_address
+    stage = f"teacher@{Path(run_dir).name}"
+    return f"dvc repro {stage_address(stage)}, or python -m dualcross.runner '{stage}'"
+
+
 def _load_teacher(method: Method, teacher_dir: Path | None, params: Params,
                   seed: int, task: str = "segmentation") -> tuple[LiftSplatNet | None, dict | None]:
     if method.teacher is None:
@@ -151,8 +159,7 @@ def _load_teacher(method: Method, teacher_dir: Path | None, params: Params,
                                                params.labels.classes)
     if not same:
         raise ValueError(f"the teacher in {teacher_dir} was trained with another BEV decoder, heads, grid or "
-                         f"classes than params; retrain it (dvc repro pipelines/teacher/dvc.yaml:teacher@{Path(teacher_dir).name}, or "
-                         f"python -m dualcross.runner 'teacher@{Path(teacher_dir).name}')")
+                         f"classes than params; retrain it ({_retrain(teacher_dir)})")
     return teacher, info
 
 
@@ -169,8 +176,7 @@ def _load_depth_net(method: Method, depth_dir: Path | None, params: Params, seed
         (params.model, params.grid.dbound, params.data.final_dim)
     if not same or len(depth.members) != len(network.members):
         raise ValueError(f"the depth network in {depth_dir} was trained with another model, grid.dbound or "
-                         f"data.final_dim than params; retrain it (dvc repro pipelines/teacher/dvc.yaml:teacher@{Path(depth_dir).name}, "
-                         f"or python -m dualcross.runner 'teacher@{Path(depth_dir).name}')")
+                         f"data.final_dim than params; retrain it ({_retrain(depth_dir)})")
     for member, source in zip(network.members, depth.members):
         member.depth_encoder.load_state_dict(source.encoder.state_dict(), strict=True)
     return info
