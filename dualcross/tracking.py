@@ -55,7 +55,7 @@ EXPERIMENT_TAGS = {"mlflow.experimentKind": "custom_model_development",
 # Git-tracked paths the pipeline itself rewrites while it runs (DVC's lock file and the metrics,
 # curves and reports it versions in git): a run's ``git_dirty`` ignores them, else every run of a
 # `dvc repro` would say dirty from the second stage on.
-PIPELINE_WRITES = ("dvc.lock", "pipelines/*/dvc.lock", "metrics", "plots", "reports")
+PIPELINE_WRITES = ("dvc.lock", "pipelines/*/dvc.lock", "pipelines/*/*/dvc.lock", "metrics", "plots", "reports")
 # Params sections a run does not log: the DAG's lists, the profiles table, and the global
 # lambda_* (a run logs its method's effective weights instead, :func:`loss_weight_params`).
 NOT_LOGGED = ("profiles", "seeds", "methods", "shifts", "lambda_T", "lambda_dp", "lambda_D1", "lambda_D2")
@@ -163,7 +163,7 @@ def run_tags(stage: str, shift: str, method: str, profile: str, seed: int) -> di
                      ("DVC_EXP_BASELINE_REV", "dvc_exp_baseline_rev")):
         if os.environ.get(env):
             tags[tag] = os.environ[env]
-    if "dvc_stage" in tags:             # DVC's address of a stage in pipelines/<kind>/dvc.yaml has the file
+    if "dvc_stage" in tags:             # DVC's address of a stage of pipelines/ has its dvc.yaml
         tags["dvc_stage"] = tags["dvc_stage"].rpartition(":")[2]      # first: the stage name, as in the runner
     tags["mlflow.source.git.commit"] = tags["git_sha"]
     description = method_params(method, shift).get("method.description")
