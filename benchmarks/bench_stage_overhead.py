@@ -16,13 +16,15 @@ project) when it is installed, else in pure Python. Measured side by side in one
   dvc.lock, which the ``params`` stage then rewrites); and the stage's command alone (``python -m
   stages.params``), so the part that is DVC's shows;
 * the lock update DVC makes after every stage (a round-trip parse and dump of the whole lock
-  file the stage is in, pure Python whatever the parser), for the layout of this repository (a
-  lock per stage kind: the root's, pipelines/teacher, student, evaluate, detection) against one
-  lock holding every entry (the layout before), at the default's size and at the size
-  ``tables: all`` gives (each kind's entries repeated under other names up to that kind's count
-  of runs, from dualcross.tables; 786 stages in all, params included). Per layout it prints the update's seconds
-  for each file and the sum over every stage of a run: each stage pays the update of its own
-  file, at the file's full size (a re-run, or a fresh clone of a committed lock).
+  file the stage is in, pure Python whatever the parser), for three layouts: the one of this
+  repository (a lock per matrix stage kind, shift and seed, pipelines/<kind>/<shift>-<seed>/, plus
+  the root's and detection's), a lock per stage kind (pipelines/teacher, student, evaluate,
+  detection: the layout before), and one lock holding every entry (the layout before that), at
+  the default's size and at the size ``tables: all`` gives (a kind's entries repeated under other
+  names up to each file's count of runs, from dualcross.tables; 786 stages in all, params
+  included). Per layout it prints the largest files' update seconds and the sum over every stage
+  of a run: each stage pays the update of its own file, at the file's full size (a re-run, or a
+  fresh clone of a committed lock).
 
 It prints seconds (median of the repeats) and the ratios. DVC holds its repository lock while
 it reads and rewrites a lock file, so these parts of two stages run at once queue behind each other.
@@ -85,21 +87,32 @@ def lock_texts() -> dict[str, str]:
     return {str(path.relative_to(REPO)): path.read_text() for path in lock_files(REPO)}
 
 
-def kind_counts_of_all() -> dict[str, int]:
-    """{lock file: how many stages ``tables: all`` puts in it} (params.yaml with tables: all, and
-    the world's sweeps that table asks for): a stage per item of each ``foreach: ${runs.<key>}``
-    of each dvc.yaml, one for a stage without a foreach."""
+def kind_of(lock: str) -> str:
+    """The stage kind whose entries a lock file holds: ``root``, or ``<kind>`` of pipelines/<kind>/..."""
+    parts = Path(lock).parts
+    return parts[1] if parts[0] == "pipelines" else "root"
+
+
+def counts_of(tables: list[str]) -> dict[str, int]:
+    """{lock file of this repository's layout: how many stages ``tables`` put in it} (params.yaml
+    with those tables, and the world's sweeps lidar_density asks for): the matrix stages
+    by the file of their kind, shift and seed (dualcross.tables), and a stage per item of each
+    ``foreach: ${runs.<key>}`` of the root's and detection's dvc.yaml, one for a stage without."""
     import yaml
-    from dualcross.tables import runs_of_params
+    from dualcross.tables import DETECTION_FILE, MATRIX_KINDS, matrix_file, runs_of_params
     raw = yaml.safe_load((REPO / "params.yaml").read_text())
-    raw["tables"], raw["world"]["sweeps_per_keyframe"] = ["all"], max(4, raw["world"]["sweeps_per_keyframe"])
+    raw["tables"], raw["world"]["sweeps_per_keyframe"] = tables, max(4, raw["world"]["sweeps_per_keyframe"])
     runs = runs_of_params(raw)
     counts: dict[str, int] = {}
-    for path in [REPO / "dvc.yaml", *sorted((REPO / "pipelines").glob("*/dvc.yaml"))]:
+    for path in (REPO / "dvc.yaml", REPO / DETECTION_FILE):
         lock = str(path.relative_to(REPO).with_name("dvc.lock"))
         for stage in yaml.safe_load(path.read_text())["stages"].values():
             key = stage.get("foreach", "").removeprefix("${runs.").removesuffix("}")
             counts[lock] = counts.get(lock, 0) + (len(runs[key]) if key else 1)
+    for kind in MATRIX_KINDS:
+        for item in runs[kind].values():
+            lock = str(Path(matrix_file(kind, item["shift"], item["seed"])).with_name("dvc.lock"))
+            counts[lock] = counts.get(lock, 0) + 1
     return counts
 
 
@@ -121,16 +134,21 @@ def layout_seconds(locks: dict[str, tuple[str, int]], repeats: int) -> tuple[dic
 
 def one_file_layout(clone: Path) -> None:
     """Rewrite a clone to the layout before pipelines/: every stage in the root dvc.yaml (without
-    the wdir that pointed back at the root), every lock entry in its dvc.lock."""
+    the wdir that pointed back at the root; the generated files' runs of one kind merged into one
+    foreach), every lock entry in its dvc.lock."""
     import yaml
     root = yaml.safe_load((clone / "dvc.yaml").read_text())
     texts = [(clone / "dvc.lock").read_text()] if (clone / "dvc.lock").is_file() else []
-    for sub in sorted((clone / "pipelines").glob("*/dvc.yaml")):
+    for sub in sorted((clone / "pipelines").rglob("dvc.yaml")):
         for name, stage in yaml.safe_load(sub.read_text())["stages"].items():
             stage["do"].pop("wdir", None)
-            root["stages"][name] = stage
-        if (sub.parent / "dvc.lock").is_file():
-            texts.append((sub.parent / "dvc.lock").read_text())
+            there = root["stages"].get(name)
+            if there is not None and isinstance(there.get("foreach"), dict):
+                there["foreach"].update(stage["foreach"])
+            else:
+                root["stages"][name] = stage
+    for lock in sorted((clone / "pipelines").rglob("dvc.lock")):
+        texts.append(lock.read_text())
     shutil.rmtree(clone / "pipelines")
     (clone / "dvc.yaml").write_text(yaml.safe_dump(root, sort_keys=False, width=200))
     if texts:
@@ -195,28 +213,42 @@ def main(argv: list[str] | None = None) -> int:
 
     import yaml
 
-    def entries(text: str) -> int:
-        return len(yaml.safe_load(text)["stages"])
-    counts_all = kind_counts_of_all()
-    total_all = sum(counts_all.values())
-    for label, split in (
-            ("default (this checkout's locks)", {f: (text, entries(text)) for f, text in texts.items()}),
-            (f"tables: all ({sum(n for f, n in counts_all.items() if f in texts)} of its {total_all} stages)",
-             {f: (scaled_lock(texts[f], n), n) for f, n in counts_all.items() if n and f in texts})):
-        stages = sum(n for _, n in split.values())
-        single = {"one dvc.lock": (scaled_lock(lock, stages), stages)}
-        split_each, split_sum = layout_seconds(split, args.repeats)
-        single_each, single_sum = layout_seconds(single, args.repeats)
+    by_kind: dict[str, list[str]] = {}
+    for file, text in texts.items():
+        by_kind.setdefault(kind_of(file), []).append(text)
+    sample = {kind: merged_lock(ts) for kind, ts in by_kind.items()}      # the entries a kind's files scale from
+    counts_main = counts_of(list(yaml.safe_load((REPO / "params.yaml").read_text())["tables"]))
+    counts_all = counts_of(["all"])
+    for label, counts in ((f"the default ({sum(counts_main.values())} stages)",
+                           {f: n for f, n in counts_main.items() if n and kind_of(f) in sample}),
+                          (f"tables: all ({sum(n for f, n in counts_all.items() if kind_of(f) in sample)} of its "
+                           f"{sum(counts_all.values())} stages)",
+                           {f: n for f, n in counts_all.items() if n and kind_of(f) in sample})):
+        kinds: dict[str, int] = {}
+        for f, n in counts.items():
+            kinds[kind_of(f)] = kinds.get(kind_of(f), 0) + n
+        stages = sum(counts.values())
+        layouts = {
+            "a lock per stage kind, shift and seed (now)":
+                {f: (scaled_lock(sample[kind_of(f)], n), n) for f, n in counts.items()},
+            "a lock per stage kind (before)": {k: (scaled_lock(sample[k], n), n) for k, n in kinds.items()},
+            "one dvc.lock (before that)": {"one": (scaled_lock(lock, stages), stages)},
+        }
         print(f"lock updates, {label}:")
-        print(f"  one lock, {stages} entries: {single_each['one dvc.lock']:5.2f} s per stage, "
-              f"{single_sum / 60:5.1f} min over the run")
-        print("  a lock per stage kind: " + ", ".join(
-            f"{f} {split[f][1]} entries {s:.2f} s" for f, s in split_each.items()))
-        print(f"    {split_sum / 60:5.1f} min over the run   ratio {single_sum / max(split_sum, 1e-9):4.1f}x less")
-    missing = sorted(f for f, n in counts_all.items() if n and f not in texts)
+        sums = {}
+        for name, locks in layouts.items():
+            each, sums[name] = layout_seconds(locks, args.repeats)
+            biggest = sorted(each, key=lambda f: -locks[f][1])[:3]
+            print(f"  {name}: {len(locks)} file(s), largest " + ", ".join(
+                f"{f} {locks[f][1]} entries {each[f]:.2f} s" for f in biggest)
+                + f"; {sums[name] / 60:5.1f} min over the run")
+        now = next(iter(sums.values()))
+        print("    ratio to now: " + ", ".join(f"{name} {value / max(now, 1e-9):4.1f}x"
+                                               for name, value in list(sums.items())[1:]))
+    missing = sorted({kind_of(f) for f, n in counts_all.items() if n and kind_of(f) not in sample})
     if missing:
-        print(f"  (tables: all also fills {', '.join(missing)}, which this checkout has no entries of to scale: "
-              "not counted)")
+        print(f"  (tables: all also fills the locks of {', '.join(missing)}, which this checkout has no entries of "
+              "to scale: not counted)")
     return 0
 
 

@@ -15,8 +15,8 @@ running at once. It does not replace DVC's bookkeeping, it drives it:
    the next shift), so that a long run has whole shifts' results early and the report of a
    stopped run is filled shift by shift instead of holding every teacher and no evaluation.
 2. A stage starts when every stage it depends on has finished, as
-   ``dvc --wait-for-lock repro --single-item <stage>`` (a stage of ``pipelines/<kind>/dvc.yaml``
-   with its file, ``pipelines/student/dvc.yaml:student@...``; the runner's own messages, logs and
+   ``dvc --wait-for-lock repro --single-item <stage>`` (a stage of ``pipelines/`` with its file,
+   ``pipelines/student/day2night-0/dvc.yaml:student@...``; the runner's own messages, logs and
    timings use the stage name alone, which is unique across the files): DVC itself checks the stage, removes its
    outputs, runs it, caches the outputs and writes its entry of its lock file. DVC releases its
    repository lock while a stage's command runs and takes per-path read/write locks, so
@@ -54,8 +54,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 LOG_DIR = Path(".dvc") / "tmp" / "runner"
-# The lock files of the pipeline: the root's and one per stage kind (dvc.yaml says why).
-LOCK_GLOBS = ("dvc.lock", "pipelines/*/dvc.lock")
+# The lock files of the pipeline: the root's, detection's, and one per matrix stage kind, shift and
+# seed (dvc.yaml says why); pipelines/<kind>/dvc.lock is where the matrix stages were before.
+LOCK_GLOBS = ("dvc.lock", "pipelines/*/dvc.lock", "pipelines/*/*/dvc.lock")
 STOP_GRACE_S = 60.0         # after SIGINT, how long a stopping stage may take before it is killed
 
 
@@ -205,25 +206,48 @@ def lock_outputs(root: Path, locks: list[str] | None = None) -> dict[str, tuple]
 
 
 def prune_lock(root: Path, stages: dict[str, set[str]], dry: bool = False) -> list[str]:
-    """Drop the lock-file entries of stages that are no longer in the pipeline (a table, shift,
-    method or seed chosen before, or a stage that moved to another dvc.yaml), and return their
-    names; ``stages``: {lock file relative to the root: the stages of its dvc.yaml}. DVC keeps such entries for good
-    (treeverse/dvc#5293), and since it rewrites the whole lock after every stage while holding its
-    repository lock (benchmarks/bench_stage_overhead.py), each one slows every later stage: after
-    one run of ``tables: all`` the default would pay for 785 entries instead of 246. Git keeps the
-    old lock; a stage that comes back with the same inputs is restored from DVC's run cache
-    without running (an evaluation), or, for a training (persist outputs, which the run cache
-    leaves out), starts from the checkpoint still in its folder. ``dry``: only say which."""
+    """Tidy the lock files for the pipeline as it is: the entry of a stage that is now in another
+    dvc.yaml (one moved by a new layout, or to the file of its shift and seed) moves to that file's
+    lock, when that lock has none for it; the entries of stages no longer in the pipeline (a table,
+    shift, method or seed chosen before) are dropped; a lock file left with no entry is removed.
+    Returns the names of the stages dropped or moved. ``stages``: {lock file relative to the root:
+    the stages of its dvc.yaml}.
+
+    A moved entry is the stage's record as it was (command, dependencies and outputs, each path
+    relative to the root where every stage runs), so DVC finds the stage up to date in its new file
+    and nothing re-runs. DVC keeps entries of gone stages for good (treeverse/dvc#5293), and since
+    it rewrites the whole lock after every stage while holding its repository lock
+    (benchmarks/bench_stage_overhead.py), each one slows every later stage. Git keeps the old lock;
+    a stage that comes back with the same inputs is restored from DVC's run cache without running
+    (an evaluation), or, for a training (persist outputs, which the run cache leaves out), starts
+    from the checkpoint still in its folder. ``dry``: only say which."""
+    home = {stage: lock for lock, names in stages.items() for stage in names}
     every: list[str] = []
     for path in lock_files(root):
         mine = stages.get(path.relative_to(root).as_posix(), set())
         gone = sorted(name for name in _lock_entries(path) if name not in mine)
-        if gone and not dry:
-            from dvc.utils.serialize import modify_yaml   # DVC's own lock writer: its format, unchanged
-            with modify_yaml(str(path)) as data:
-                for name in gone:
-                    data["stages"].pop(name, None)
         every += gone
+        if not gone or dry:
+            continue
+        from dvc.utils.serialize import modify_yaml   # DVC's own lock writer: its format, unchanged
+        moving: dict[str, dict] = {}
+        with modify_yaml(str(path)) as data:
+            for name in gone:
+                entry = data["stages"].pop(name, None)
+                if entry is not None and name in home:
+                    moving.setdefault(home[name], {})[name] = entry
+            empty = not data["stages"]
+        for lock, entries in moving.items():
+            target = root / lock
+            have = set(_lock_entries(target))
+            with modify_yaml(str(target)) as data:
+                data.setdefault("schema", "2.0")
+                data.setdefault("stages", {})
+                for name, entry in entries.items():
+                    if name not in have:
+                        data["stages"][name] = entry
+        if empty:
+            path.unlink()
     return every
 
 
@@ -439,7 +463,7 @@ def run(root: Path, jobs: int, dry: bool = False, targets: list[str] | None = No
         try:
             raw = read_params_tree(root / "params.yaml")
             changed = sync(root / "params.yaml", root / "runs.yaml", raw)
-            print(f"runner: runs.yaml {'updated' if changed else 'up to date'}: "
+            print(f"runner: runs.yaml and the generated dvc.yaml files {'updated' if changed else 'up to date'}: "
                   f"{summary(runs_of_params(raw), raw['tables'])}")
         except (TablesError, KeyError) as err:
             print(f"runner: params.yaml: {err}", file=sys.stderr)
@@ -453,11 +477,18 @@ def run(root: Path, jobs: int, dry: bool = False, targets: list[str] | None = No
         print(f"runner: {err}", file=sys.stderr)
         return 1
     gone = prune_lock(root, pipeline.by_lock(), dry)
-    if gone:
-        shown = ", ".join(gone[:5]) + (f", … ({len(gone) - 5} more)" if len(gone) > 5 else "")
-        print(f"runner: lock files: {'would drop' if dry else 'dropped'} the entries of {len(gone)} stage(s) no "
-              f"longer in the pipeline: {shown} (DVC keeps them, and every entry slows each later stage's lock "
-              "update)")
+    moved = [s for s in gone if s in pipeline.lock]
+    dropped = [s for s in gone if s not in pipeline.lock]
+
+    def shown(names: list[str]) -> str:
+        return ", ".join(names[:5]) + (f", … ({len(names) - 5} more)" if len(names) > 5 else "")
+    if moved:
+        print(f"runner: lock files: {'would move' if dry else 'moved'} the entries of {len(moved)} stage(s) now in "
+              f"another dvc.yaml to its lock file: {shown(moved)}")
+    if dropped:
+        print(f"runner: lock files: {'would drop' if dry else 'dropped'} the entries of {len(dropped)} stage(s) no "
+              f"longer in the pipeline: {shown(dropped)} (DVC keeps them, and every entry slows each later stage's "
+              "lock update)")
     stale = stale_stages(root, pipeline)
     if "params" in stale and "params" in upstream:
         if not _run_params_first(root, env):
@@ -577,7 +608,7 @@ def where_to_look(root: Path) -> str:
         url, command = "http://127.0.0.1:5000", "mlflow ui --backend-store-uri sqlite:///mlflow.db"
     lines += [f"  MLflow: {command}",
               f"          then open {url}",
-              "  Commit metrics/, plots/, reports/ and the lock files (dvc.lock, pipelines/*/dvc.lock) with the "
+              "  Commit metrics/, plots/, reports/ and the lock files (dvc.lock, pipelines/**/dvc.lock) with the "
               "experiment: `dvc exp show` compares them."]
     return "\n".join(lines)
 

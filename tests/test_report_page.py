@@ -138,9 +138,10 @@ def test_tables_wording(runs):
     # wide_aug is no method of these params, but a table that runs it on day2night would fill the cell
     assert "not chosen: table `ablation_modules`" in tables
     assert "not configured: add `input_fusion_teacher` to `methods` in params.yaml, then `dvc repro`" in tables
-    assert ("not run yet: `dvc repro pipelines/evaluate/dvc.yaml:evaluate@day2night-bn_adapt-0 "
-            "pipelines/evaluate/dvc.yaml:evaluate@day2night-bn_adapt-1`") in tables
-    assert "n = 1 of 2, not run yet: `dvc repro pipelines/evaluate/dvc.yaml:evaluate@nuscenes2lyft-bn_adapt-1`" in tables
+    assert ("not run yet: `dvc repro pipelines/evaluate/day2night-0/dvc.yaml:evaluate@day2night-bn_adapt-0 "
+            "pipelines/evaluate/day2night-1/dvc.yaml:evaluate@day2night-bn_adapt-1`") in tables
+    assert ("n = 1 of 2, not run yet: `dvc repro pipelines/evaluate/nuscenes2lyft-1/dvc.yaml:"
+            "evaluate@nuscenes2lyft-bn_adapt-1`") in tables
     for line in tables.splitlines():
         if line.startswith("| method |"):
             header = line.split(" | ")[1:]

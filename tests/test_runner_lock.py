@@ -1,5 +1,7 @@
 """The runner drops dvc.lock entries of stages that left the pipeline (DVC keeps them, and every
-entry slows each later stage's lock update), and nothing is lost when such a stage comes back."""
+entry slows each later stage's lock update), moves the entry of a stage that moved to another
+dvc.yaml into that file's lock (so that it does not run again), and nothing is lost when a
+dropped stage comes back."""
 from __future__ import annotations
 
 import subprocess
@@ -59,30 +61,51 @@ def test_entries_of_stages_that_left_the_pipeline_are_dropped_and_come_back_from
     assert (repo / "b.txt").read_text() == "src:b" and set(lock_stages(repo)) == {"a", "b"}
 
 
-def test_stages_of_a_second_dvc_yaml_run_by_name_lock_in_their_own_file_and_a_moved_stage_leaves_the_old_lock(
+def test_stages_of_a_second_dvc_yaml_run_by_name_lock_in_their_own_file_and_a_moved_stage_keeps_its_entry(
         tiny_dvc_repo):
-    """The layout of this repository: a stage kind in ``pipelines/<kind>/dvc.yaml`` (wdir: the root)
-    with a lock of its own. The runner addresses it with its file, names it without, and when a
-    stage moves from the root's dvc.yaml into such a file its old entry leaves the root's lock."""
+    """The layout of this repository: a stage kind in ``pipelines/<kind>/...dvc.yaml`` (wdir: the
+    root) with a lock of its own. The runner addresses it with its file and names it without.
+    When a stage moves from one dvc.yaml to another (the root's into pipelines/kind, then into the
+    file of its shift and seed, as a new layout does) its lock entry moves with it, unchanged: DVC
+    finds it up to date and it does not run again; a lock file left empty is removed."""
     repo, env = tiny_dvc_repo.path, tiny_dvc_repo.env
     (repo / "src.txt").write_text("src:")
     b_in_root = "stages:" + STAGE.format(name="a") + STAGE.format(name="b")
     (repo / "dvc.yaml").write_text(b_in_root)
     runner(repo, env)
     assert set(lock_stages(repo)) == {"a", "b"}
+    entry_b = lock_stages(repo)["b"]
 
     (repo / "dvc.yaml").write_text("stages:" + STAGE.format(name="a"))
     (repo / "pipelines" / "kind").mkdir(parents=True)
     moved = STAGE.format(name="b").replace("    cmd:", "    wdir: ../..\n    cmd:")
     (repo / "pipelines" / "kind" / "dvc.yaml").write_text("stages:" + moved)
     out = runner(repo, env, "--dry")
-    assert "would drop the entries of 1 stage(s) no longer in the pipeline: b" in out
-    assert "pipelines/kind/dvc.yaml:b" in out.splitlines()          # --dry lists what `dvc repro` takes
+    assert "would move the entries of 1 stage(s) now in another dvc.yaml to its lock file: b" in out
+    assert not (repo / "pipelines" / "kind" / "dvc.lock").exists()   # --dry changes nothing
     out = runner(repo, env)
-    assert "dropped the entries of 1 stage(s) no longer in the pipeline: b" in out
+    assert "moved the entries of 1 stage(s) now in another dvc.yaml to its lock file: b" in out
+    assert "runner: b done" not in out and "up to date" in out, out
     assert set(lock_stages(repo)) == {"a"}
     sub = yaml.safe_load((repo / "pipelines" / "kind" / "dvc.lock").read_text())["stages"]
-    assert set(sub) == {"b"} and (repo / "b.txt").read_text() == "src:b"
+    assert sub == {"b": entry_b} and (repo / "b.txt").read_text() == "src:b"
+    status = subprocess.run([sys.executable, "-m", "dvc", "status"], cwd=repo, env=env, capture_output=True,
+                            text=True, check=True).stdout
+    assert "up to date" in status, status
+
+    # one level further down (pipelines/<kind>/<shift>-<seed>/dvc.yaml): the entry moves again and
+    # the old lock, now empty, goes
+    (repo / "pipelines" / "kind" / "dvc.yaml").unlink()
+    (repo / "pipelines" / "kind" / "x-0").mkdir()
+    (repo / "pipelines" / "kind" / "x-0" / "dvc.yaml").write_text(
+        "stages:" + moved.replace("wdir: ../..", "wdir: ../../.."))
+    out = runner(repo, env)
+    assert "moved the entries of 1 stage(s)" in out and "runner: b done" not in out, out
+    assert not (repo / "pipelines" / "kind" / "dvc.lock").exists()
+    assert yaml.safe_load((repo / "pipelines" / "kind" / "x-0" / "dvc.lock").read_text())["stages"] == {"b": entry_b}
+    (repo / "pipelines" / "kind" / "dvc.yaml").write_text("stages:" + moved)    # back to one level, for below
+    (repo / "pipelines" / "kind" / "x-0" / "dvc.yaml").unlink()
+    runner(repo, env)
 
     # a root stage below b: it starts when b, in the other lock, comes out changed
     below = STAGE.format(name="c").replace("deps: [src.txt]", "deps: [src.txt, b.txt]")

@@ -10,14 +10,16 @@ import sys
 import pytest
 import yaml
 
-from dualcross.tables import (STAGE_FILES, TablesError, _sets, apply_overrides, check, expand, render, runs,
+from dualcross.tables import (DETECTION_FILE, DETECTION_KINDS, MATRIX_KINDS, TablesError, _sets, apply_overrides,
+                              check, expand, generated_files, key_shift_seed, render, repro_command, runs,
                               runs_of_params, stage_address, sync)
 from tests.conftest import REPO
 
 
 def _copy_pipelines(root, *names):
-    """The repository's dvc.yaml files (the root's and pipelines/<kind>/) and ``names`` into ``root``."""
-    for path in [REPO / "dvc.yaml", *sorted((REPO / "pipelines").glob("*/dvc.yaml"))]:
+    """The repository's hand-written dvc.yaml files (the root's and detection's), the templates of
+    the generated ones (pipelines/<kind>/stage.yaml) and ``names`` into ``root``."""
+    for path in [REPO / "dvc.yaml", REPO / DETECTION_FILE, *sorted((REPO / "pipelines").glob("*/stage.yaml"))]:
         (root / path.relative_to(REPO)).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy(path, root / path.relative_to(REPO))
     for name in names:
@@ -90,6 +92,7 @@ def test_unknown_and_planned_tables_are_refused_by_the_params_check(tmp_path):
 
 def test_a_stale_runs_file_is_refused_with_the_command_that_syncs_it(tmp_path):
     raw = yaml.safe_load((REPO / "params.yaml").read_text())
+    _copy_pipelines(tmp_path)
     params, runs_file = tmp_path / "params.yaml", tmp_path / "runs.yaml"
     params.write_text(yaml.safe_dump(raw))
     with pytest.raises(TablesError, match="is missing: run `python -m dualcross.tables sync`"):
@@ -98,6 +101,42 @@ def test_a_stale_runs_file_is_refused_with_the_command_that_syncs_it(tmp_path):
     check(raw, runs_file)
     raw["seeds"] = [0]
     with pytest.raises(TablesError, match="does not match params.yaml's tables, shifts, methods, seeds.*exp-run"):
+        check(raw, runs_file)
+
+
+def test_generated_dvc_yaml_files_follow_the_runs_and_the_templates_and_stale_ones_are_refused(tmp_path):
+    """sync writes one dvc.yaml per stage kind, shift and seed (and removes those no longer
+    chosen); the params stage's check refuses a generated file that an edit of a template or a
+    hand edit left behind, and a missing template is named."""
+    raw = yaml.safe_load((REPO / "params.yaml").read_text())
+    _copy_pipelines(tmp_path)
+    params, runs_file = tmp_path / "params.yaml", tmp_path / "runs.yaml"
+    raw["seeds"] = [0, 1]
+    params.write_text(yaml.safe_dump(raw))
+    sync(params, runs_file)
+    made = {p.relative_to(tmp_path).as_posix() for p in generated_files(tmp_path)}
+    assert made == {f"pipelines/{k}/{s}-{seed}/dvc.yaml" for k in MATRIX_KINDS for s in raw["shifts"] for seed in (0, 1)}
+    tree = yaml.safe_load((tmp_path / "pipelines/student/day2night-1/dvc.yaml").read_text())
+    assert sorted(tree["stages"]["student"]["foreach"]) == sorted(f"day2night-{m}-1" for m in raw["methods"])
+    template = yaml.safe_load((tmp_path / "pipelines/student/stage.yaml").read_text())
+    assert tree["stages"]["student"]["do"] == template["stages"]["student"]["do"]
+    assert tree["stages"]["student"]["do"]["wdir"] == "../../.."
+
+    raw["seeds"] = [0]                                       # seed 1's files go
+    params.write_text(yaml.safe_dump(raw))
+    assert sync(params, runs_file) is True
+    assert not (tmp_path / "pipelines/student/day2night-1/dvc.yaml").exists()
+    assert (tmp_path / "pipelines/student/day2night-0/dvc.yaml").is_file()
+    check(raw, runs_file)
+
+    template_file = tmp_path / "pipelines/evaluate/stage.yaml"
+    template_file.write_text(template_file.read_text().replace("- dualcross/viz.py\n", ""))
+    with pytest.raises(TablesError, match=r"generated dvc.yaml files pipelines/evaluate/.*/dvc.yaml do not match"):
+        check(raw, runs_file)
+    sync(params, runs_file)
+    check(raw, runs_file)
+    template_file.unlink()
+    with pytest.raises(TablesError, match="pipelines/evaluate/stage.yaml is missing"):
         check(raw, runs_file)
 
 
@@ -176,10 +215,12 @@ def test_dvc_yaml_has_a_density_cache_stage_only_when_the_table_is_chosen(tmp_pa
 
 def test_exp_run_updates_runs_yaml_and_queues_the_experiment_with_it(tmp_path):
     """`python -m dualcross.tables exp-run --queue -S ...` in a repository: DVC queues an
-    experiment whose params and runs.yaml agree, and the workspace keeps its own (nothing is trained)."""
+    experiment whose params and runs.yaml agree, and the workspace keeps its own params, runs.yaml
+    and generated dvc.yaml files (nothing is trained)."""
     root = tmp_path / "repo"
     root.mkdir()
     _copy_pipelines(root, "params.yaml", "runs.yaml")
+    sync(root / "params.yaml", root / "runs.yaml")           # the generated dvc.yaml files, as committed
     env = {**__import__("os").environ, "PYTHONPATH": str(REPO), "DVC_NO_ANALYTICS": "1"}
 
     def run(*cmd):
@@ -190,6 +231,8 @@ def test_exp_run_updates_runs_yaml_and_queues_the_experiment_with_it(tmp_path):
     run(sys.executable, "-m", "dvc", "init", "-q")
     run("git", "add", "-A")
     run("git", "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "base")
+    generated = {p: p.read_text() for p in generated_files(root)}
+    assert generated
     out = run(sys.executable, "-m", "dualcross.tables", "exp-run", "--queue", "-S", "tables=[ablation_modules]",
               "-S", "seeds=[0]")
     assert "runs.yaml: updated; tables ablation_modules: 1 teacher, 6 student and 6 evaluation runs" in out
@@ -198,26 +241,56 @@ def test_exp_run_updates_runs_yaml_and_queues_the_experiment_with_it(tmp_path):
     assert "Queued" in status
     # the queued experiment carries the new run list; the workspace keeps its own params and list
     assert (root / "runs.yaml").read_text() == (REPO / "runs.yaml").read_text()
+    assert {p: p.read_text() for p in generated_files(root)} == generated
     rev = run("git", "for-each-ref", "--format=%(objectname)", "refs/exps").split()[-1]
     queued = yaml.safe_load(run("git", "show", f"{rev}:runs.yaml"))["runs"]
     assert sorted(queued["student"]) == sorted(f"day2night-{m}-0" for m in (
         "lss", "lss_dp", "wide_aug", "vanilla_da", "depth_supv_da", "dualcross"))
     assert yaml.safe_load(run("git", "show", f"{rev}:params.yaml"))["tables"] == ["ablation_modules"]
+    files = run("git", "ls-tree", "-r", "--name-only", rev, "pipelines").split()    # its generated files too
+    assert sorted(f for f in files if f.endswith("/dvc.yaml") and "detection" not in f) == [
+        f"pipelines/{k}/day2night-0/dvc.yaml" for k in ("evaluate", "student", "teacher")]
+    queued_file = yaml.safe_load(run("git", "show", f"{rev}:pipelines/student/day2night-0/dvc.yaml"))
+    assert sorted(queued_file["stages"]["student"]["foreach"]) == sorted(queued["student"])
+
+    # a shift not in the committed files: its new generated files go into the experiment, not the workspace
+    out = run(sys.executable, "-m", "dualcross.tables", "exp-run", "--queue", "-S", "tables=[lyft2nuscenes]",
+              "-S", "seeds=[0]")
+    rev = run("git", "for-each-ref", "--format=%(objectname)", "refs/exps").split()[-1]
+    files = run("git", "ls-tree", "-r", "--name-only", rev, "pipelines").split()
+    assert "pipelines/student/lyft2nuscenes-0/dvc.yaml" in files and "pipelines/student/day2night-0/dvc.yaml" not in files
+    assert {p: p.read_text() for p in generated_files(root)} == generated
+    assert "lyft2nuscenes" not in run("git", "status", "--porcelain")
 
 
-def test_each_stage_kind_is_in_the_dvc_yaml_that_stage_files_names_and_runs_from_the_root():
-    """pipelines/<kind>/dvc.yaml hold the matrix stages (one lock each); every stage there runs
-    from the repository root, so that its paths mean what they mean in the root dvc.yaml."""
-    files = {str(path.relative_to(REPO)): yaml.safe_load(path.read_text())
-             for path in sorted((REPO / "pipelines").glob("*/dvc.yaml"))}
-    assert set(files) == set(STAGE_FILES.values())
-    for name, file in STAGE_FILES.items():
-        assert name in files[file]["stages"], (name, file)
-    assert {n for f in files.values() for n in f["stages"]} == set(STAGE_FILES)
-    assert not set(STAGE_FILES) & set(yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"])
-    for file, tree in files.items():
-        assert tree["vars"] == ["../../runs.yaml"], file
-        for name, stage in tree["stages"].items():
-            assert stage["do"]["wdir"] == "../..", (file, name)
-    assert stage_address("evaluate@day2night-lss-0") == "pipelines/evaluate/dvc.yaml:evaluate@day2night-lss-0"
+def test_each_stage_kind_is_in_the_dvc_yaml_that_stage_address_names_and_runs_from_the_root():
+    """The matrix stages are in the generated pipelines/<kind>/<shift>-<seed>/dvc.yaml (one lock
+    each) and detection's in pipelines/detection/dvc.yaml; every stage there runs from the
+    repository root, so that its paths mean what they mean in the root dvc.yaml. Those files are
+    what the committed runs.yaml and templates give."""
+    raw = yaml.safe_load((REPO / "params.yaml").read_text())
+    check(raw, REPO / "runs.yaml")
+    for path in generated_files(REPO):
+        tree = yaml.safe_load(path.read_text())
+        (kind, stage), = tree["stages"].items()
+        assert path.parent.parent.name == kind and stage["do"]["wdir"] == "../../..", path
+        for key in stage["foreach"]:
+            assert stage_address(f"{kind}@{key}") == f"{path.relative_to(REPO).as_posix()}:{kind}@{key}"
+    detection = yaml.safe_load((REPO / DETECTION_FILE).read_text())
+    assert set(detection["stages"]) == set(DETECTION_KINDS) and detection["vars"] == ["../../runs.yaml"]
+    assert all(stage["do"]["wdir"] == "../.." for stage in detection["stages"].values())
+    assert not (set(MATRIX_KINDS) | set(DETECTION_KINDS)) & set(yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"])
+    assert stage_address("evaluate@day2night-lss-0") == "pipelines/evaluate/day2night-0/dvc.yaml:evaluate@day2night-lss-0"
+    assert stage_address("teacher@day2night-lidar_teacher-2-sweeps1") == \
+        "pipelines/teacher/day2night-2/dvc.yaml:teacher@day2night-lidar_teacher-2-sweeps1"
+    assert stage_address("evaluate@dry2rain-dualcross_d1-1-rain0.25").startswith("pipelines/evaluate/dry2rain-1/")
     assert stage_address("report") == "report" and stage_address("depth_gt_sweeps@sweeps1") == "depth_gt_sweeps@sweeps1"
+    assert key_shift_seed("day2night-dualcross_d1-0-night0.25") == ("day2night", "0")
+    with pytest.raises(ValueError, match="is a pattern"):
+        stage_address("evaluate@*-night*")
+    assert repro_command(["evaluate@day2night-lss-0", "evaluate@day2night-lss-1"]) == (
+        "dvc repro pipelines/evaluate/day2night-0/dvc.yaml:evaluate@day2night-lss-0 "
+        "pipelines/evaluate/day2night-1/dvc.yaml:evaluate@day2night-lss-1")
+    assert repro_command(["evaluate@day2night-*"]) == "python -m dualcross.runner 'evaluate@day2night-*'"
+
+

@@ -117,9 +117,9 @@ def test_concurrent_first_runs_share_one_new_store(tmp_path):
 
 def test_git_dirty_ignores_what_the_pipeline_writes_and_names_an_edited_file(tiny_dvc_repo):
     repo, env = tiny_dvc_repo.path, tiny_dvc_repo.env
-    written = ["dvc.lock", "pipelines/student/dvc.lock", "metrics/eval/a.json", "plots/student/a.csv",
-               "reports/tables.md"]
-    for path in [*written, "pipelines/student/dvc.yaml", "code.py"]:
+    written = ["dvc.lock", "pipelines/detection/dvc.lock", "pipelines/student/day2night-0/dvc.lock",
+               "metrics/eval/a.json", "plots/student/a.csv", "reports/tables.md"]
+    for path in [*written, "pipelines/student/day2night-0/dvc.yaml", "code.py"]:
         (repo / path).parent.mkdir(parents=True, exist_ok=True)
         (repo / path).write_text("0\n")
     for cmd in (["git", "add", "-A"], ["git", "commit", "-qm", "base"]):
@@ -127,7 +127,7 @@ def test_git_dirty_ignores_what_the_pipeline_writes_and_names_an_edited_file(tin
     for path in written:                          # a running pipeline rewrites these: still clean
         (repo / path).write_text("1\n")
     assert tracking.git_state(repo)["git_dirty"] == "false"
-    (repo / "pipelines/student/dvc.yaml").write_text("1\n")      # an edited stage definition is not
+    (repo / "pipelines/student/day2night-0/dvc.yaml").write_text("1\n")      # an edited stage definition is not
     (repo / "code.py").write_text("1\n")
     state = tracking.git_state(repo)
-    assert state["git_dirty"] == "true" and state["git_dirty_paths"] == "code.py pipelines/student/dvc.yaml"
+    assert state["git_dirty"] == "true" and state["git_dirty_paths"] == "code.py pipelines/student/day2night-0/dvc.yaml"

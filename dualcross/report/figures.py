@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from dualcross.report.paper import load_paper_tables
-from dualcross.tables import stage_address
+from dualcross.tables import repro_command
 from dualcross.report.results import (
     SHIFT_NAMES, TABLE_ROWS, TITLES, Lookup, method_label,
 )
@@ -113,7 +113,7 @@ def loss_figure(shift: str, context: dict, curves: Path | None, out: Path) -> Sh
     if not data:
         return Shown("loss", shift, None,
                      f"No loss curves of {name}: no `{shift}-<method>-<seed>.csv` with rows in the curves "
-                     f"folder; run its students (`dvc repro --glob '{stage_address(f'student@{shift}-*')}'`).")
+                     f"folder; run its students (`{repro_command([f'student@{shift}-*'])}`).")
     with default_style():
         from matplotlib.figure import Figure
         fig = Figure(figsize=(13, 5.2), dpi=DPI, layout="constrained")
@@ -181,7 +181,7 @@ def iou_figure(shift: str, records: list[dict], context: dict, out: Path) -> Sho
     if not methods:
         return Shown("iou", shift, None,
                      f"No IoU chart of {name}: none of its evaluations has run yet "
-                     f"(`dvc repro --glob '{stage_address(f'evaluate@{shift}-*')}'`).")
+                     f"(`{repro_command([f'evaluate@{shift}-*'])}`).")
     paper, paper_name = paper_values(shift)
     with default_style():
         from matplotlib.figure import Figure
@@ -275,7 +275,7 @@ def dial_figure(records: list[dict], context: dict, out: Path) -> Shown:
                for c in ("vehicle", "road", "lane")):
         (out / "severity-dial.png").unlink(missing_ok=True)
         return Shown("dial", "severity_dial", None, "No severity-dial figure: none of its evaluations has run yet "
-                     f"(`dvc repro --glob '{stage_address('evaluate@*-night*')}' '{stage_address('evaluate@*-rain*')}'` and the "
+                     f"(`{repro_command(['evaluate@*-night*', 'evaluate@*-rain*'])}` and the "
                      "main runs).")
     with default_style():
         from matplotlib.figure import Figure
@@ -325,8 +325,8 @@ def density_figure(records: list[dict], context: dict, out: Path) -> Shown:
     if not found:
         (out / "lidar-density.png").unlink(missing_ok=True)
         return Shown("density", "lidar_density", None,
-                     "No LiDAR-density figure: none of its evaluations has run yet (`dvc repro --glob "
-                     f"'{stage_address(f'evaluate@{shift}-*-sweeps*')}'` and the main runs).")
+                     "No LiDAR-density figure: none of its evaluations has run yet "
+                     f"(`{repro_command([f'evaluate@{shift}-*-sweeps*'])}` and the main runs).")
     with default_style():
         from matplotlib.figure import Figure
         fig = Figure(figsize=(13.0, 4.6), dpi=DPI, layout="constrained")
@@ -405,7 +405,7 @@ def pick_pictures(context: dict, pictures: Path | None, out: Path | None = None)
             files = sorted(folder.glob("*.png")) if folder.is_dir() else []
             if not files:
                 entries.append(Shown("picture", shift, None, f"{method_label(method)}: no pictures of `{run}` "
-                                     f"yet, `dvc repro {stage_address(f'evaluate@{run}')}` makes them."))
+                                     f"yet, `{repro_command([f'evaluate@{run}'])}` makes them."))
                 continue
             for k, f in enumerate(files[:count]):
                 shown_path = f if out is None else jpeg_copy(f, Path(out) / f"picture-{run}-{k}.jpg")
@@ -429,8 +429,8 @@ def pick_detection_pictures(context: dict, pictures: Path | None, out: Path | No
             folder = None if pictures is None else Path(pictures) / "det" / key / "pictures"
             files = sorted(folder.glob("*.png")) if folder is not None and folder.is_dir() else []
             if not files:
-                entries.append(Shown("picture", table, None, f"`{key}`: no pictures yet, `dvc repro "
-                                     f"{stage_address(f'evaluate_det@{key}')}` makes them."))
+                entries.append(Shown("picture", table, None, f"`{key}`: no pictures yet, "
+                                     f"`{repro_command([f'evaluate_det@{key}'])}` makes them."))
                 continue
             shown_path = files[0] if out is None else jpeg_copy(files[0], Path(out) / f"picture-det-{key}-0.jpg")
             entries.append(Shown("picture", table, shown_path, f"`{key}`: ground-truth (green) and predicted (red) "

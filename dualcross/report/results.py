@@ -15,7 +15,7 @@ ours without a number says why, with the command that would fill it, in one of t
 
 * ``not implemented: ...``: no such method in ``dualcross.train.methods`` yet;
 * ``not configured: add `x` to `methods` (or `shifts`) in params.yaml, then `dvc repro```;
-* ``not run yet: `dvc repro pipelines/evaluate/dvc.yaml:evaluate@<shift>-<method>-<seed>```:
+* ``not run yet: `dvc repro pipelines/evaluate/<shift>-<seed>/dvc.yaml:evaluate@<shift>-<method>-<seed>```:
   configured, but its metrics file is missing.
 
 A "—" under "paper" means the paper has no such row or prints no number there.
@@ -41,7 +41,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from dualcross.report.paper import PaperTable, load_paper_tables
-from dualcross.tables import stage_address
+from dualcross.tables import repro_command
 
 RECORD_FIELDS = ("table", "shift", "method", "class", "split", "metric", "value", "seed", "profile", "dataset")
 AGGREGATE_FIELDS = RECORD_FIELDS + ("n", "ci95", "seeds")
@@ -331,7 +331,7 @@ def format_mean(agg: dict | None, digits: int = 1) -> str | None:
 
 
 def not_run_command(shift: str, method: str, seeds) -> str:
-    return "`dvc repro " + " ".join(stage_address(f"evaluate@{shift}-{method}-{s}") for s in seeds) + "`"
+    return "`" + repro_command([f"evaluate@{shift}-{method}-{s}" for s in seeds]) + "`"
 
 
 def why_missing(method: str, shift: str, context: dict, lookup: "Lookup | None" = None) -> Cell:
@@ -584,8 +584,9 @@ def density_section(lookup: "Lookup", context: dict) -> Section:
                 name = density_method(method, k, density["default"])
                 text = format_mean(lookup.aggregate(shift, name, cls))
                 cells.append(Cell(text, "ours") if text else Cell(
-                    "not run yet: `dvc repro " + stage_address(f"evaluate@{shift}-{method}-<seed>"
-                    f"{'' if k == density['default'] else f'-sweeps{k}'}") + "`", "not_run"))
+                    "not run yet: `" + repro_command([f"evaluate@{shift}-{method}-{seed}"
+                                                      f"{'' if k == density['default'] else f'-sweeps{k}'}"
+                                                      for seed in context["seeds"]]) + "`", "not_run"))
             rows.append(tuple(cells))
     intro = (f"Target-val IoU %, mean ± half-width of the 95 % interval over the seeds, with the LiDAR of 1-5 "
              f"aggregated sweeps in training (teachers, L_dp, the input-fusion paint) and for the LiDAR teacher on the "
@@ -629,15 +630,14 @@ def detection_section(table: PaperTable, lookup: "Lookup", context: dict) -> Sec
                 text = format_mean(agg)
                 missing = [s for s in seeds if s not in ran]
                 if missing:
-                    text += (f"; n = {len(ran)} of {len(seeds)}, not run yet: `dvc repro "
-                             + " ".join(stage_address(f"evaluate_det@{det_key(spec.shift, r, s)}")
-                                        for s in missing) + "`")
+                    text += (f"; n = {len(ran)} of {len(seeds)}, not run yet: `"
+                             + repro_command([f"evaluate_det@{det_key(spec.shift, r, s)}" for s in missing]) + "`")
                 cells.append(Cell(text, "ours"))
             elif not chosen:
                 cells.append(Cell(f"not chosen: table `{table.id}`", "not_configured"))
             else:
-                cells.append(Cell("not run yet: `dvc repro " + " ".join(
-                    stage_address(f"evaluate_det@{det_key(spec.shift, r, s)}") for s in seeds) + "`", "not_run"))
+                cells.append(Cell("not run yet: `" + repro_command(
+                    [f"evaluate_det@{det_key(spec.shift, r, s)}" for s in seeds]) + "`", "not_run"))
             cells.append(p)
         rows.append(tuple(cells))
     errors = []
@@ -697,7 +697,7 @@ def dial_section(lookup: "Lookup", context: dict) -> Section:
                         cells.append(Cell(text, "ours"))
                     elif v in dial["severities"] or main:
                         key = f"{shift}-{method}-<seed>" + ("" if main else f"-{severity_tag(shift, v)}")
-                        cells.append(Cell(f"not run yet: `dvc repro {stage_address(f'evaluate@{key}')}`", "not_run"))
+                        cells.append(Cell(f"not run yet: `{repro_command([f'evaluate@{key}'])}`", "not_run"))
                     else:
                         cells.append(Cell("—", "blank"))
                 rows.append(tuple(cells))
@@ -740,7 +740,7 @@ def intro(context: dict) -> tuple[str, str]:
         "params.yaml, add it and run `dvc repro`; **not chosen: table `<table>`**: an ablation table's run, "
         "built when `tables` lists that table: `python -m dualcross.tables exp-run -S "
         f"'tables=[{_with_table(context, '<table>')}]'`; **not run yet**: configured, but its evaluation's metrics file is "
-        "missing, the cell gives the `dvc repro pipelines/evaluate/dvc.yaml:evaluate@<shift>-<method>-<seed>` command. A \"—\" under \"paper\" "
+        "missing, the cell gives the `dvc repro pipelines/evaluate/<shift>-<seed>/dvc.yaml:evaluate@<shift>-<method>-<seed>` command. A \"—\" under \"paper\" "
         "means the paper has no such row.",
     )
 

@@ -1,17 +1,16 @@
 # The teacher trainings of the chosen tables: the LiDAR teacher (and the input-fusion and
 # depth-network teachers) per <shift>-<kind>-<seed>.
 #
-# One dvc.yaml (and dvc.lock) per stage kind: the repository's dvc.yaml says why. Every stage
-# runs from the repository root (wdir), so its paths read as in the root dvc.yaml; its runs come
-# from runs.yaml (python -m dualcross.tables sync).
-vars:
-  - ../../runs.yaml
-
+# A template, not a dvc.yaml: `python -m dualcross.tables sync` (the runner does it) writes
+# pipelines/teacher/<shift>-<seed>/dvc.yaml from it, this stage with the runs of one shift and
+# seed filled in as its foreach, so that each has a small dvc.lock of its own (the repository's
+# dvc.yaml says why). Every stage runs from the repository root (wdir), so its paths read as in
+# the root dvc.yaml. Edit the stage here, never in a generated file.
 stages:
   teacher:
-    foreach: ${runs.teacher}        # <shift>-<kind>-<seed>: the teachers the chosen students need
+    foreach: {}                    # the runs, filled in per shift and seed
     do:
-      wdir: ../..
+      wdir: ../../..
       cmd: >-
         python -m stages.launch --params params.yaml --section train -- stages.teacher --params params.yaml --splits data/splits --cache ${item.cache}
         --shift ${item.shift} --method ${item.kind} --seed ${item.seed}

@@ -1,17 +1,16 @@
 # The evaluations of the chosen tables, one per <shift>-<method>-<seed>: target-val and
 # source-val IoU of a trained model, its pictures and its metrics file.
 #
-# One dvc.yaml (and dvc.lock) per stage kind: the repository's dvc.yaml says why. Every stage
-# runs from the repository root (wdir), so its paths read as in the root dvc.yaml; its runs come
-# from runs.yaml (python -m dualcross.tables sync).
-vars:
-  - ../../runs.yaml
-
+# A template, not a dvc.yaml: `python -m dualcross.tables sync` (the runner does it) writes
+# pipelines/evaluate/<shift>-<seed>/dvc.yaml from it, this stage with the runs of one shift and
+# seed filled in as its foreach, so that each has a small dvc.lock of its own (the repository's
+# dvc.yaml says why). Every stage runs from the repository root (wdir), so its paths read as in
+# the root dvc.yaml. Edit the stage here, never in a generated file.
 stages:
   evaluate:
-    foreach: ${runs.evaluate}       # <shift>-<method>-<seed>
+    foreach: {}                    # the runs, filled in per shift and seed
     do:
-      wdir: ../..
+      wdir: ../../..
       cmd: >-
         python -m stages.launch --params params.yaml --section eval -- stages.evaluate --params params.yaml --splits data/splits --cache ${item.cache}
         --model ${item.model} --target-cache ${item.target_cache}
