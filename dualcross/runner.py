@@ -120,7 +120,7 @@ def with_upstream(order: list[str], upstream: dict[str, set[str]], patterns: lis
                   address: dict[str, str] | None = None) -> set[str]:
     """The stages that match one of ``patterns`` and every stage they depend on, what ``dvc repro
     <targets>`` would consider. A pattern is shell-style and matches a stage name
-    (``evaluate@day2night-*``) or a DVC address (``pipelines/evaluate/dvc.yaml:evaluate@*``,
+    (``evaluate@day2night-*``) or a DVC address (``pipelines/evaluate/day2night-0/dvc.yaml:evaluate@*``,
     ``address``: {stage: its address}); a dvc.yaml path alone means all of its stages.
     ValueError naming a pattern that matches no stage."""
     from fnmatch import fnmatchcase
@@ -151,8 +151,12 @@ def chain_order(todo: list[str]) -> list[str]:
         name = stage.split("@", 1)
         if len(name) < 2:
             return None
-        parts = name[1].split("-")
-        return (parts[-1], parts[0]) if len(parts) >= 3 and parts[-1].isdigit() else None
+        from dualcross.tables import key_shift_seed
+        try:
+            shift, seed = key_shift_seed(name[1])     # a key with a suffix (-sweeps2, -night0.25) too
+        except ValueError:
+            return None
+        return seed, shift
     first = next((i for i, s in enumerate(todo) if chain(s)), len(todo))
     chains: dict[tuple[str, str], int] = {}
     for stage in todo:
@@ -205,50 +209,63 @@ def lock_outputs(root: Path, locks: list[str] | None = None) -> dict[str, tuple]
     return found
 
 
-def prune_lock(root: Path, stages: dict[str, set[str]], dry: bool = False) -> list[str]:
-    """Tidy the lock files for the pipeline as it is: the entry of a stage that is now in another
-    dvc.yaml (one moved by a new layout, or to the file of its shift and seed) moves to that file's
-    lock, when that lock has none for it; the entries of stages no longer in the pipeline (a table,
-    shift, method or seed chosen before) are dropped; a lock file left with no entry is removed.
-    Returns the names of the stages dropped or moved. ``stages``: {lock file relative to the root:
-    the stages of its dvc.yaml}.
+def prune_lock(root: Path, stages: dict[str, set[str]], dry: bool = False) -> tuple[list[str], list[str]]:
+    """Tidy the lock files for the pipeline as it is, and return (the stages whose entry moved,
+    the stages whose entry was dropped). The entry of a stage that is now in another dvc.yaml (one
+    moved by a new layout, or to the file of its shift and seed) moves to that file's lock, unless
+    that lock has one for it already; when several old files hold one, the deepest (the newest
+    layout) wins. The entries of stages no longer in the pipeline (a table, shift, method or seed
+    chosen before), and old copies of entries that moved, are dropped; a lock file left with no
+    entry is removed. ``stages``: {lock file relative to the root: the stages of its dvc.yaml}.
 
     A moved entry is the stage's record as it was (command, dependencies and outputs, each path
     relative to the root where every stage runs), so DVC finds the stage up to date in its new file
-    and nothing re-runs. DVC keeps entries of gone stages for good (treeverse/dvc#5293), and since
-    it rewrites the whole lock after every stage while holding its repository lock
-    (benchmarks/bench_stage_overhead.py), each one slows every later stage. Git keeps the old lock;
-    a stage that comes back with the same inputs is restored from DVC's run cache without running
-    (an evaluation), or, for a training (persist outputs, which the run cache leaves out), starts
-    from the checkpoint still in its folder. ``dry``: only say which."""
+    and nothing re-runs. The new files are written before the old ones lose the entries, so an
+    interruption leaves a copy too many (dropped the next time), never one too few. DVC keeps
+    entries of gone stages for good (treeverse/dvc#5293), and since it rewrites the whole lock
+    after every stage while holding its repository lock (benchmarks/bench_stage_overhead.py),
+    each one slows every later stage. Git keeps the old lock; a stage that comes back with the
+    same inputs is restored from DVC's run cache without running (an evaluation), or, for a
+    training (persist outputs, which the run cache leaves out), starts from the checkpoint still
+    in its folder. ``dry``: only say which."""
+    from dvc.utils.serialize import modify_yaml   # DVC's own lock writer: its format, unchanged
     home = {stage: lock for lock, names in stages.items() for stage in names}
-    every: list[str] = []
-    for path in lock_files(root):
-        mine = stages.get(path.relative_to(root).as_posix(), set())
-        gone = sorted(name for name in _lock_entries(path) if name not in mine)
-        every += gone
-        if not gone or dry:
+    files = lock_files(root)
+    present = {path: _lock_entries(path) for path in files}
+    gone = {path: sorted(n for n in entries if n not in stages.get(path.relative_to(root).as_posix(), set()))
+            for path, entries in present.items()}
+    source: dict[str, Path] = {}                  # stage -> the file its moving entry comes from
+    for path in sorted(files, key=lambda f: len(f.relative_to(root).parts)):     # deepest last: it wins
+        for name in gone[path]:
+            target = home.get(name)
+            if target is not None and name not in present.get(root / target, {}):
+                source[name] = path
+    moved = sorted(source)
+    dropped = sorted({n for names in gone.values() for n in names} - set(source))
+    if dry:
+        return moved, dropped
+    by_target: dict[str, dict[str, Path]] = {}
+    for name, path in source.items():
+        by_target.setdefault(home[name], {})[name] = path
+    for target, entries in by_target.items():
+        from dvc.utils.serialize._yaml import parse_yaml_for_update
+        raw = {path: parse_yaml_for_update(path.read_text(), str(path)) for path in set(entries.values())}
+        (root / target).parent.mkdir(parents=True, exist_ok=True)
+        with modify_yaml(str(root / target)) as data:
+            data.setdefault("schema", "2.0")
+            data.setdefault("stages", {})
+            for name, path in entries.items():
+                data["stages"][name] = raw[path]["stages"][name]
+    for path in files:
+        if not gone[path]:
             continue
-        from dvc.utils.serialize import modify_yaml   # DVC's own lock writer: its format, unchanged
-        moving: dict[str, dict] = {}
         with modify_yaml(str(path)) as data:
-            for name in gone:
-                entry = data["stages"].pop(name, None)
-                if entry is not None and name in home:
-                    moving.setdefault(home[name], {})[name] = entry
+            for name in gone[path]:
+                data["stages"].pop(name, None)
             empty = not data["stages"]
-        for lock, entries in moving.items():
-            target = root / lock
-            have = set(_lock_entries(target))
-            with modify_yaml(str(target)) as data:
-                data.setdefault("schema", "2.0")
-                data.setdefault("stages", {})
-                for name, entry in entries.items():
-                    if name not in have:
-                        data["stages"][name] = entry
-        if empty:
+        if empty and path != root / "dvc.lock":
             path.unlink()
-    return every
+    return moved, dropped
 
 
 def needs_start(stage: str, stale: set[str], upstream: dict[str, set[str]], inside: set[str],
@@ -476,9 +493,7 @@ def run(root: Path, jobs: int, dry: bool = False, targets: list[str] | None = No
     except ValueError as err:
         print(f"runner: {err}", file=sys.stderr)
         return 1
-    gone = prune_lock(root, pipeline.by_lock(), dry)
-    moved = [s for s in gone if s in pipeline.lock]
-    dropped = [s for s in gone if s not in pipeline.lock]
+    moved, dropped = prune_lock(root, pipeline.by_lock(), dry)
 
     def shown(names: list[str]) -> str:
         return ", ".join(names[:5]) + (f", … ({len(names) - 5} more)" if len(names) > 5 else "")

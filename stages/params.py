@@ -9,9 +9,13 @@ It depends on the whole params.yaml file, so it runs on every change of it, firs
 * ``model.encoder_weights`` must name an existing file when set; the paper profile needs one
   (ImageNet weights, which the pipeline never downloads) unless it says ``random``
   (dualcross.paper_settings.weights_problems);
-* ``--runs`` (runs.yaml, the runs dvc.yaml's stages are made of) must be what params.yaml's
-  tables, shifts, methods and seeds give (dualcross.tables); a stale one stops the stage with the
-  command that syncs it, before DVC runs a stage of the old run list;
+* ``--runs`` (runs.yaml, the runs dvc.yaml's stages are made of) and the generated
+  pipelines/<kind>/<shift>-<seed>/dvc.yaml beside it must be what params.yaml's tables, shifts,
+  methods and seeds and the templates pipelines/<kind>/stage.yaml give (dualcross.tables); a stale
+  one stops the stage with the command that syncs it, before DVC runs a stage of the old run
+  list. The generated files are no dependencies of this stage (they are not known before it
+  runs), so a hand edit of one alone goes unnoticed by plain ``dvc repro``; the runner re-writes
+  them before every run;
 * it writes one resolved file per stage kind under ``--out``; each other stage depends on its
   file, which changes only when a value that stage reads changes.
 """

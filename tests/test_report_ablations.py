@@ -129,7 +129,9 @@ def test_the_density_section_figure_and_claim_c7(tmp_path):
     rows = section(build_tables(rs, ctx), "LiDAR density").blocks[1].rows
     vehicle = [r for r in rows if r[0].text == "DualCross" and r[1].text == "vehicle"][0]
     assert vehicle[2].text == "11.0 ± 2.5" and vehicle[4].text == "14.0 ± 2.5" and vehicle[3].kind == "not_run"
-    assert "evaluate@day2night-dualcross-<seed>-sweeps2" in vehicle[3].text
+    assert vehicle[3].text.startswith("not run yet: `dvc repro pipelines/evaluate/day2night-0/dvc.yaml:"
+                                      "evaluate@day2night-dualcross-0-sweeps2 ")
+    assert "pipelines/evaluate/day2night-1/dvc.yaml:evaluate@day2night-dualcross-1-sweeps2" in vehicle[3].text
     shown = density_figure(rs, ctx, tmp_path)
     assert shown.path == tmp_path / "lidar-density.png" and shown.path.stat().st_size > 10_000
     c7 = {c["id"]: c for c in evaluate_claims(Lookup(rs), ctx)}["C7"]

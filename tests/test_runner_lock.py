@@ -139,3 +139,29 @@ def test_the_runner_given_a_stage_runs_it_and_what_it_needs_and_nothing_else(tin
     done = subprocess.run([sys.executable, "-m", "dualcross.runner", "--root", str(repo), "d*"], cwd=REPO,
                           env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 1 and "no stage of the pipeline matches 'd*'" in done.stderr
+
+
+def test_prune_lock_takes_the_newest_copy_of_a_moved_entry_and_keeps_the_root_lock(tmp_path):
+    """Two old files hold an entry of a stage that now lives in a third: the deepest (the newest
+    layout) is moved, both old copies go, the emptied old file is removed but the root's lock
+    stays; --dry changes nothing and names the same stages."""
+    from dualcross.runner import prune_lock
+
+    def entry(md5):
+        return {"cmd": "x", "outs": [{"path": "b.txt", "hash": "md5", "md5": md5, "size": 1}]}
+
+    def write(rel, stages):
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / rel).write_text(yaml.safe_dump({"schema": "2.0", "stages": stages}))
+    write("dvc.lock", {"b": entry("old")})
+    write("pipelines/kind/dvc.lock", {"b": entry("newer"), "gone": entry("g")})
+    layout = {"dvc.lock": {"a"}, "pipelines/kind/x-0/dvc.lock": {"b"}}
+    before = {p: p.read_text() for p in tmp_path.rglob("dvc.lock")}
+    assert prune_lock(tmp_path, layout, dry=True) == (["b"], ["gone"])
+    assert {p: p.read_text() for p in tmp_path.rglob("dvc.lock")} == before
+    assert prune_lock(tmp_path, layout) == (["b"], ["gone"])
+    moved = yaml.safe_load((tmp_path / "pipelines/kind/x-0/dvc.lock").read_text())
+    assert moved["stages"] == {"b": entry("newer")} and moved["schema"] == "2.0"
+    assert not (tmp_path / "pipelines/kind/dvc.lock").exists()
+    assert yaml.safe_load((tmp_path / "dvc.lock").read_text())["stages"] == {}
+    assert prune_lock(tmp_path, layout) == ([], [])                # nothing left to do

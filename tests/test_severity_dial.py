@@ -122,6 +122,7 @@ def test_dial_section_and_figure(tmp_path):
                and r[0].text == "Day → Night")
     assert section.blocks[1].header[3] == "severity 0: this pipeline"
     assert row[3].text == "31.0 ± 2.5" and row[7].text == "11.0 ± 2.5"
-    assert row[4].kind == "not_run" and "evaluate@day2night-lss-<seed>-night0.25" in row[4].text
+    assert row[4].kind == "not_run" and ("pipelines/evaluate/day2night-2/dvc.yaml:evaluate@day2night-lss-2-night0.25"
+                                         in row[4].text)
     shown = dial_figure(rs, context, tmp_path)
     assert shown.path is not None and shown.path.is_file()

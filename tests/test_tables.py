@@ -286,8 +286,8 @@ def test_each_stage_kind_is_in_the_dvc_yaml_that_stage_address_names_and_runs_fr
     assert stage_address("evaluate@dry2rain-dualcross_d1-1-rain0.25").startswith("pipelines/evaluate/dry2rain-1/")
     assert stage_address("report") == "report" and stage_address("depth_gt_sweeps@sweeps1") == "depth_gt_sweeps@sweeps1"
     assert key_shift_seed("day2night-dualcross_d1-0-night0.25") == ("day2night", "0")
-    with pytest.raises(ValueError, match="is a pattern"):
-        stage_address("evaluate@*-night*")
+    assert stage_address("evaluate@*-night*") == "evaluate@*-night*"          # no one file: the runner's
+    assert repro_command(["evaluate@day2night-lss-<seed>"]) == "python -m dualcross.runner 'evaluate@day2night-lss-<seed>'"
     assert repro_command(["evaluate@day2night-lss-0", "evaluate@day2night-lss-1"]) == (
         "dvc repro pipelines/evaluate/day2night-0/dvc.yaml:evaluate@day2night-lss-0 "
         "pipelines/evaluate/day2night-1/dvc.yaml:evaluate@day2night-lss-1")

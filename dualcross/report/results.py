@@ -696,8 +696,9 @@ def dial_section(lookup: "Lookup", context: dict) -> Section:
                     if text:
                         cells.append(Cell(text, "ours"))
                     elif v in dial["severities"] or main:
-                        key = f"{shift}-{method}-<seed>" + ("" if main else f"-{severity_tag(shift, v)}")
-                        cells.append(Cell(f"not run yet: `{repro_command([f'evaluate@{key}'])}`", "not_run"))
+                        tail = "" if main else f"-{severity_tag(shift, v)}"
+                        cells.append(Cell("not run yet: `" + repro_command(
+                            [f"evaluate@{shift}-{method}-{seed}{tail}" for seed in context["seeds"]]) + "`", "not_run"))
                     else:
                         cells.append(Cell("—", "blank"))
                 rows.append(tuple(cells))
