@@ -149,7 +149,11 @@ def one_file_layout(clone: Path) -> None:
                 root["stages"][name] = stage
     for lock in sorted((clone / "pipelines").rglob("dvc.lock")):
         texts.append(lock.read_text())
-    shutil.rmtree(clone / "pipelines")
+    for path in [*(clone / "pipelines").rglob("dvc.yaml"), *(clone / "pipelines").rglob("dvc.lock")]:
+        path.unlink()                   # the templates stay: the params stage depends on them
+    # that layout had no generated dvc.yaml for the params stage to check against runs.yaml
+    params = root["stages"]["params"]
+    params["cmd"] = params["cmd"].replace(" --runs runs.yaml", "")
     (clone / "dvc.yaml").write_text(yaml.safe_dump(root, sort_keys=False, width=200))
     if texts:
         (clone / "dvc.lock").write_text(merged_lock(texts))
