@@ -147,11 +147,12 @@ def chain_order(todo: list[str]) -> list[str]:
     stage, then every ``<kind>@<shift>-<method>-<seed>`` grouped by (seed, shift) in the order the
     chains first appear, then the rest (report). Within a group the DAG order is kept, and a stage
     still starts only when its upstream stages are done, so the order is always valid."""
+    from dualcross.tables import key_shift_seed
+
     def chain(stage: str) -> tuple[str, str] | None:
         name = stage.split("@", 1)
         if len(name) < 2:
             return None
-        from dualcross.tables import key_shift_seed
         try:
             shift, seed = key_shift_seed(name[1])     # a key with a suffix (-sweeps2, -night0.25) too
         except ValueError:
@@ -244,12 +245,13 @@ def prune_lock(root: Path, stages: dict[str, set[str]], dry: bool = False) -> tu
     dropped = sorted({n for names in gone.values() for n in names} - set(source))
     if dry:
         return moved, dropped
+    from dvc.utils.serialize._yaml import parse_yaml_for_update
     by_target: dict[str, dict[str, Path]] = {}
     for name, path in source.items():
         by_target.setdefault(home[name], {})[name] = path
+    # each old file parsed once (a round-trip parse of a big lock takes seconds), not once per target
+    raw = {path: parse_yaml_for_update(path.read_text(), str(path)) for path in set(source.values())}
     for target, entries in by_target.items():
-        from dvc.utils.serialize._yaml import parse_yaml_for_update
-        raw = {path: parse_yaml_for_update(path.read_text(), str(path)) for path in set(entries.values())}
         (root / target).parent.mkdir(parents=True, exist_ok=True)
         with modify_yaml(str(root / target)) as data:
             data.setdefault("schema", "2.0")
