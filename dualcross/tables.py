@@ -417,15 +417,19 @@ def detection_runs(tables: list[str], seeds: list[int]) -> dict[str, dict]:
     return {"det_labels": labels, "train_det": train, "evaluate_det": evaluate}
 
 
-def runs_of_params(raw: dict) -> dict[str, dict]:
-    """The runs of a params tree (params.yaml as loaded; its profile gives depth_gt.nsweeps)."""
+def _default_sweeps(raw: dict) -> int:
+    """depth_gt.nsweeps of a params tree's profile; a params problem is a :class:`TablesError`."""
     from dualcross.config import ConfigError, resolve
     try:
-        default_sweeps = resolve(raw, "params").depth_gt.nsweeps
+        return resolve(raw, "params").depth_gt.nsweeps
     except ConfigError as err:
         raise TablesError("params: " + "; ".join(err.problems)) from None
+
+
+def runs_of_params(raw: dict) -> dict[str, dict]:
+    """The runs of a params tree (params.yaml as loaded; its profile gives depth_gt.nsweeps)."""
     return runs(list(raw["tables"]), list(raw["shifts"]), list(raw["methods"]), [int(s) for s in raw["seeds"]],
-                default_sweeps)
+                _default_sweeps(raw))
 
 
 def render(all_runs: dict[str, dict]) -> str:
@@ -597,8 +601,13 @@ def main(argv: list[str] | None = None) -> int:
                          "(exp-run [dvc exp run args]: sync with the -S edits applied, then dvc exp run)")
     ap.add_argument("--params", default="params.yaml")
     ap.add_argument("--runs", default=RUNS_FILE)
+    ap.add_argument("--tables", nargs="+", metavar="TABLE",
+                    help="show only: these tables instead of params.yaml's (e.g. --tables all); "
+                         "params.yaml is not changed")
     args = ap.parse_args(argv)
     raw = read_params_tree(Path(args.params))
+    if args.tables is not None and args.command != "show":
+        ap.error("--tables goes with show only: sync and check read params.yaml's tables")
     try:
         if args.command == "sync":
             changed = sync(Path(args.params), Path(args.runs), raw)
@@ -608,17 +617,35 @@ def main(argv: list[str] | None = None) -> int:
             check(raw, Path(args.runs))
             print(f"{args.runs}: up to date; {summary(runs_of_params(raw), raw['tables'])}")
         else:
+            needs = ""
+            nsweeps = _default_sweeps(raw)   # params.yaml's own choice must be valid
+            if args.tables is not None:
+                chosen = [t for arg in args.tables for t in arg.split(",") if t]
+                expand(chosen)
+                try:
+                    runs_of_params({**raw, "tables": chosen})
+                except TablesError as err:
+                    # a choice that needs other params as well (lidar_density: 4 sweeps a key
+                    # frame): its runs are counted all the same, and the last line says what it needs
+                    needs = str(err).removeprefix("params: ")
+                raw = {**raw, "tables": chosen}
+
+            def runs_of(tables: list[str]) -> dict[str, dict]:
+                return runs(tables, list(raw["shifts"]), list(raw["methods"]), [int(s) for s in raw["seeds"]],
+                            nsweeps)
             for name in expand(raw["tables"]):
-                one = runs_of_params({**raw, "tables": [name]})
+                one = runs_of([name])
                 if name in DETECTION_TABLES:
                     print(f"{name:26s} {DETECTION_TABLES[name].description}: {len(one['train_det'])} detection "
                           f"trainings, {len(one['evaluate_det'])} evaluations")
                     continue
                 print(f"{name:26s} {TABLES[name].description}: {len(one['student'])} students, "
                       f"{len(one['teacher'])} teachers")
-            print(summary(runs_of_params(raw), raw["tables"]) + " (each run once)")
-            for name, needs in PLANNED.items():
-                print(f"{name:26s} not built yet: needs {needs}")
+            print(summary(runs_of(list(raw["tables"])), raw["tables"]) + " (each run once)")
+            for name, what in PLANNED.items():
+                print(f"{name:26s} not built yet: needs {what}")
+            if needs:
+                print(f"to build this choice, params.yaml also needs: {needs}")
     except TablesError as err:
         print(err, file=sys.stderr)
         return 1

@@ -294,3 +294,24 @@ def test_each_stage_kind_is_in_the_dvc_yaml_that_stage_address_names_and_runs_fr
     assert repro_command(["evaluate@day2night-*"]) == "python -m dualcross.runner 'evaluate@day2night-*'"
 
 
+
+
+def test_show_counts_any_choice_without_editing_params_and_says_what_a_choice_needs(tmp_path, capsys):
+    from dualcross.tables import main
+    params = tmp_path / "params.yaml"
+    shutil.copy(REPO / "params.yaml", params)
+    before = params.read_bytes()
+    assert main(["show", "--params", str(params), "--tables", "depth_supervision,main"]) == 0
+    out = capsys.readouterr().out
+    raw = yaml.safe_load(before)
+    both = runs(["depth_supervision", "main"], raw["shifts"], raw["methods"], raw["seeds"], 3)
+    assert f"{len(both['teacher'])} teacher, {len(both['student'])} student" in out
+    assert "depth_supervision" in out and "also needs" not in out
+    # lidar_density needs 4 sweeps a key frame: counted all the same, with what it needs
+    assert main(["show", "--params", str(params), "--tables", "lidar_density"]) == 0
+    assert "also needs: tables: lidar_density" in capsys.readouterr().out
+    assert main(["show", "--params", str(params), "--tables", "bogus"]) == 1
+    assert "'bogus' is not a table" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["sync", "--params", str(params), "--tables", "all"])
+    assert params.read_bytes() == before
