@@ -103,11 +103,11 @@ def test_the_head_learns_a_fixed_batch():
     first = None
     for _ in range(40):
         parts = loss(head(bev), t)
-        first = first if first is not None else {k: float(v) for k, v in parts.items()}
+        first = first if first is not None else {k: v.item() for k, v in parts.items()}
         opt.zero_grad()
         parts["loss"].backward()
         opt.step()
-    assert float(parts["heatmap"]) < 0.5 * first["heatmap"] and float(parts["box"]) < 0.5 * first["box"]
+    assert parts["heatmap"].item() < 0.5 * first["heatmap"] and parts["box"].item() < 0.5 * first["box"]
     out = head(bev)
     assert out["heatmap"].shape == (1, 2, 100, 100) and out["box"].shape == (1, BOX_DIM, 100, 100)
 
