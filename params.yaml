@@ -163,9 +163,9 @@ eval:
 methods: [lss, wide_aug, vanilla_da, depth_supv_da, input_fusion_teacher, dualcross, bn_adapt,
           target_supervised, lidar_teacher_on_target]
 
-# What `dvc repro` builds (dualcross/tables.py): `main` (every method above on every shift), the
-# other tables (baselines, lyft2nuscenes, ablation_modules, naive_lidar_supervision, mixed_domain,
-# depth_supervision, teacher_supervision), or `all`. Runs the tables share are trained once. An edit of tables, seeds, shifts or methods goes through
+# What `dvc repro` builds (dualcross/tables.py): `main` (every method above on every shift), any of
+# the other tables, or `all`; `python -m dualcross.tables show --tables all` lists every table and
+# its runs. Runs the tables share are trained once. An edit of tables, seeds, shifts or methods goes through
 # `python -m dualcross.tables exp-run -S ...` (it updates runs.yaml, then runs `dvc exp run`).
 tables: [main]
 
