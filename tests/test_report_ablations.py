@@ -57,6 +57,19 @@ def test_naive_lidar_supervision_has_a_column_pair_per_shift():
     assert [row[i].text for i in (3, 7, 11)] == ["+0.0 ± 1.2, n = 3"] * 3
 
 
+def test_a_difference_in_the_tables_reads_as_in_the_claims():
+    # measured dry2rain vehicle IoUs of lss and lss_dp (seeds 0-2): the paired half-width is
+    # 1.6502, which printed from the unrounded value (1.7) and from the claims' stored 1.65 (1.6) apart
+    from dualcross.report.claims import _fmt
+    rs = records({("dry2rain", "lss"): [11.62, 11.96, 11.79], ("dry2rain", "lss_dp"): [12.35, 11.52, 11.39]})
+    ctx = context(["lss", "lss_dp", "dualcross"])
+    table = section(build_tables(rs, ctx), "Naive LiDAR supervision").blocks[1]
+    row = next(r for r in table.rows if "`lss_dp`" in r[0].text)
+    c2 = next(c for c in evaluate_claims(Lookup(rs), ctx) if c["id"] == "C2")
+    comp = next(c for c in c2["comparisons"] if c["shift"] == "dry2rain")
+    assert row[7].text == f"{_fmt(comp)}, n = 3" == "-0.0 ± 1.6, n = 3"
+
+
 def test_claim_c2_holds_without_a_gain_and_fails_with_one():
     methods = ["lss", "lss_dp"]
     same = {(s, m): [10.0, 11.0, 12.0] if m == "lss" else [10.4, 10.9, 12.1]

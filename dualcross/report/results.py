@@ -450,13 +450,16 @@ def table_section(table: PaperTable, lookup: "Lookup", records: list[dict], shif
 
 
 def paired_difference(lookup: "Lookup", shift: str, method: str, base: str, cls: str) -> tuple[float, float | None, int] | None:
-    """(mean, 95 % half-width, n) of method - base over the seeds both ran (paired by seed), or None."""
+    """(mean, 95 % half-width, n) of method - base over the seeds both ran (paired by seed), or None.
+    Mean and half-width are rounded to 3 decimals like the claims' comparisons (``claims.paired``),
+    so that a difference printed in both reports reads the same: formatting the unrounded 1.6502
+    gives 1.7 where the claims' stored 1.65 gives 1.6."""
     a, b = lookup.seeds(shift, method, cls), lookup.seeds(shift, base, cls)
     common = sorted(set(a) & set(b))
     if not common:
         return None
     mean, ci = mean_ci([a[s] - b[s] for s in common])
-    return mean, ci, len(common)
+    return round(mean, 3), None if ci is None else round(ci, 3), len(common)
 
 
 def diff_table_section(table: PaperTable, lookup: "Lookup", records: list[dict], context: dict) -> Section:
