@@ -206,3 +206,21 @@ def test_the_mixed_domain_table_gives_each_rows_steps_per_target_phase():
     # a metrics file written before the schedule was recorded gives no steps, and nothing breaks
     old = records_from_metrics({k: v for k, v in metrics("lss", 0, [], 0.1).items() if k not in ("phases", "train_steps")})
     assert all(r["metric"] != "phase_steps" for r in old)
+
+
+def test_each_claim_says_how_many_of_its_comparisons_would_leave_0_by_chance():
+    # C1 on vehicle only: dualcross against lss (+2 on every seed, holds), wide_aug (mixed, inconclusive)
+    # and vanilla_da (−1 on every seed with a little spread, does not hold); the other baselines not run
+    rs = records({("day2night", "dualcross"): [12.0, 13.0, 14.0], ("day2night", "lss"): [10.0, 11.0, 12.0],
+                  ("day2night", "wide_aug"): [11.0, 14.0, 13.0], ("day2night", "vanilla_da"): [13.1, 13.9, 15.0]})
+    ctx = context(["lss", "wide_aug", "vanilla_da", "dualcross"])
+    claims = evaluate_claims(Lookup(rs), ctx)
+    c1 = next(c for c in claims if c["id"] == "C1")
+    assert c1["tests"] == 3 and c1["by_chance"] == 0.15
+    assert c1["tested_verdicts"] == {HOLDS: 1, FAILS: 1, "inconclusive": 1}
+    from dualcross.report.claims import render_claims
+    text = render_claims(claims, ctx)
+    assert ("Multiplicity: Of its 3 comparisons with an interval, 1 holds, 1 does not hold and 1 is inconclusive. "
+            "If no method differed, each would leave 0 with probability 5%, so about 0.15 of them would come out holds or does not hold by chance alone.") in text
+    c8 = next(c for c in claims if c["id"] == "C8")                   # not run: no line
+    assert c8["tests"] == 0 and "Multiplicity" not in text.split("## C8")[1].split("## C9")[0]

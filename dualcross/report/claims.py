@@ -14,6 +14,12 @@ does not, and is inconclusive otherwise. A difference between two shifts' gains 
 Welch's interval for the difference of two independent means. A claim whose runs are not in the
 pipeline says "not run" and what it needs. Nothing here is tuned: the verdicts are what the runs
 give.
+
+Each claim also records how many of its comparisons have an interval (``tests``) and how many of
+them would exclude 0 by chance if no method differed from another (``by_chance``: 5 % of them).
+C1 makes 70 comparisons, so about 3.5 of its intervals leave 0 by chance alone; a claim verdict
+that rests on one or two comparisons out of many is weak evidence, and the report says so beside
+it rather than changing the rule (Bonferroni at n = 3 seeds would need a t quantile near 37).
 """
 from __future__ import annotations
 
@@ -183,7 +189,31 @@ def evaluate_claims(lookup: Lookup, context: dict) -> list[dict]:
     for claim in claims:
         claim.setdefault("note", None)
         claim.setdefault("needs", None)
+        claim.update(multiplicity(claim["comparisons"]))
     return claims
+
+
+CHANCE = 0.05  # the two-sided miss rate of a 95 % interval
+
+
+def multiplicity(comparisons: list[dict]) -> dict:
+    """How many comparisons have an interval, their verdicts, and how many would leave 0 by chance
+    (module docstring)."""
+    tested = [c for c in comparisons if c.get("ci95") is not None and c["verdict"] != NOT_RUN]
+    counts = {v: sum(c["verdict"] == v for c in tested) for v in (HOLDS, FAILS, UNSURE)}
+    return {"tests": len(tested), "tested_verdicts": counts, "by_chance": round(CHANCE * len(tested), 2)}
+
+
+def chance_line(claim: dict) -> str | None:
+    """One sentence on multiplicity, for claims.md and the results page; None below 2 tests."""
+    k = claim.get("tests", 0)
+    if k < 2:
+        return None
+    c = claim["tested_verdicts"]
+    h, f, u = c[HOLDS], c[FAILS], c[UNSURE]
+    return (f"Of its {k} comparisons with an interval, {h} hold{'s' * (h == 1)}, {f} "
+            f"{'does' if f == 1 else 'do'} not hold and {u} {'is' if u == 1 else 'are'} inconclusive. If no method differed, each would leave 0 with probability {CHANCE:.0%}, so about "
+            f"{claim['by_chance']:g} of them would come out holds or does not hold by chance alone")
 
 
 def _fmt(c: dict) -> str:
@@ -234,6 +264,8 @@ def render_claims(claims: list[dict], context: dict) -> str:
             lines += ["", f"Not run: needs {c['needs']}."]
         if c.get("note"):
             lines += ["", f"Note: {c['note']}."]
+        if chance_line(c):
+            lines += ["", f"Multiplicity: {chance_line(c)}."]
         if not c["comparisons"]:
             continue
         lines += ["", "| comparison | difference, pp | verdict |", "|---|---|---|"]

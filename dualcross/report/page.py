@@ -20,7 +20,7 @@ import html
 import re
 from pathlib import Path
 
-from dualcross.report.claims import FAILS, HOLDS, NOT_RUN, UNSURE, claims_intro, comparison_rows
+from dualcross.report.claims import FAILS, HOLDS, NOT_RUN, UNSURE, chance_line, claims_intro, comparison_rows
 from dualcross.report.figures import Shown
 from dualcross.report.results import SHIFT_NAMES, Document, Table
 
@@ -138,6 +138,8 @@ def render_claims_html(claims: list[dict], context: dict) -> str:
             parts.append(f"<p>Not run: needs {inline(c['needs'])}.</p>")
         if c.get("note"):
             parts.append(f"<p>Note: {inline(c['note'])}.</p>")
+        if chance_line(c):
+            parts.append(f"<p>Multiplicity: {inline(chance_line(c))}.</p>")
         rows = comparison_rows(c)
         if not rows:
             continue
