@@ -212,7 +212,8 @@ def chance_line(claim: dict) -> str | None:
     c = claim["tested_verdicts"]
     h, f, u = c[HOLDS], c[FAILS], c[UNSURE]
     return (f"Of its {k} comparisons with an interval, {h} hold{'s' * (h == 1)}, {f} "
-            f"{'does' if f == 1 else 'do'} not hold and {u} {'is' if u == 1 else 'are'} inconclusive. If no method differed, each would leave 0 with probability {CHANCE:.0%}, so about "
+            f"{'does' if f == 1 else 'do'} not hold and {u} {'is' if u == 1 else 'are'} inconclusive. If no method "
+            f"differed, each would leave 0 with probability {CHANCE:.0%}, so about "
             f"{claim['by_chance']:g} of them would come out holds or does not hold by chance alone")
 
 
@@ -264,8 +265,8 @@ def render_claims(claims: list[dict], context: dict) -> str:
             lines += ["", f"Not run: needs {c['needs']}."]
         if c.get("note"):
             lines += ["", f"Note: {c['note']}."]
-        if chance_line(c):
-            lines += ["", f"Multiplicity: {chance_line(c)}."]
+        if chance := chance_line(c):
+            lines += ["", f"Multiplicity: {chance}."]
         if not c["comparisons"]:
             continue
         lines += ["", "| comparison | difference, pp | verdict |", "|---|---|---|"]

@@ -138,8 +138,8 @@ def render_claims_html(claims: list[dict], context: dict) -> str:
             parts.append(f"<p>Not run: needs {inline(c['needs'])}.</p>")
         if c.get("note"):
             parts.append(f"<p>Note: {inline(c['note'])}.</p>")
-        if chance_line(c):
-            parts.append(f"<p>Multiplicity: {inline(chance_line(c))}.</p>")
+        if chance := chance_line(c):
+            parts.append(f"<p>Multiplicity: {inline(chance)}.</p>")
         rows = comparison_rows(c)
         if not rows:
             continue
