@@ -54,7 +54,7 @@ world:
     - {dataset: nuscenes, location: singapore-hollandvillage, night: true, rain: true, train: 4, val: 8}
     - {dataset: lyft, location: Palo Alto, night: false, rain: false, train: 24, val: 25}
   samples_per_scene: 8
-  sweeps_per_keyframe: 2    # enough for depth_gt.nsweeps 3; tables lidar_density (1-5 sweeps) needs 4
+  sweeps_per_keyframe: 4    # depth_gt.nsweeps 3 needs 2; table lidar_density (1-5 sweeps) needs 4
   image_scale: 0.22       # 1600x900 -> 352x198 (nuScenes-like), 1920x1080 -> 422x238 (Lyft-like)
   lidar_azimuth_step_deg: 1.0
   map_size_m: 600.0
