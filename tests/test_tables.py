@@ -307,8 +307,15 @@ def test_show_counts_any_choice_without_editing_params_and_says_what_a_choice_ne
     both = runs(["depth_supervision", "main"], raw["shifts"], raw["methods"], raw["seeds"], 3)
     assert f"{len(both['teacher'])} teacher, {len(both['student'])} student" in out
     assert "depth_supervision" in out and "also needs" not in out
-    # lidar_density needs 4 sweeps a key frame: counted all the same, with what it needs
+    # lidar_density needs 4 sweeps a key frame: the default world writes them, so it needs nothing more...
     assert main(["show", "--params", str(params), "--tables", "lidar_density"]) == 0
+    assert "also needs" not in capsys.readouterr().out
+    # ...and a world with fewer has it counted all the same, with what it needs
+    fewer = tmp_path / "fewer.yaml"
+    text = before.decode()
+    assert text.count("\n  sweeps_per_keyframe: 4 ") == 1
+    fewer.write_text(text.replace("\n  sweeps_per_keyframe: 4 ", "\n  sweeps_per_keyframe: 2 "))
+    assert main(["show", "--params", str(fewer), "--tables", "lidar_density"]) == 0
     assert "also needs: tables: lidar_density" in capsys.readouterr().out
     assert main(["show", "--params", str(params), "--tables", "bogus"]) == 1
     assert "'bogus' is not a table" in capsys.readouterr().err
