@@ -153,12 +153,49 @@ def method_params(method: str, shift: str) -> dict[str, Any]:
     return out
 
 
+# The packages whose versions change output bytes (the world's JPEGs and PNGs, its numpy geometry,
+# the training's kernels): a run records them, so two runs that disagree can be told apart.
+BYTE_PACKAGES = ("torch", "numpy", "opencv-python-headless", "pillow", "nuscenes-devkit", "lyft-dataset-sdk")
+
+
+def cpu_model() -> str:
+    """The CPU's model name with family / model / stepping (Linux; "unknown" elsewhere): the ISA
+    flags alone do not tell two CPUs of one machine kind apart, and their kernels can round apart."""
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return "unknown"
+    fields = {}
+    for line in text.splitlines():
+        key, _, value = line.partition(":")
+        key = key.strip()
+        if not key and fields:
+            break                        # the first processor's block is enough
+        fields.setdefault(key, value.strip())
+    name = fields.get("model name", "unknown")
+    ids = "/".join(fields.get(k, "?") for k in ("cpu family", "model", "stepping"))
+    return f"{name} (family/model/stepping {ids})"
+
+
+def environment_tags() -> dict[str, str]:
+    """``env.<package>`` for each of :data:`BYTE_PACKAGES` installed, and ``env.cpu``."""
+    from importlib import metadata
+    tags = {"env.cpu": cpu_model()}
+    for name in BYTE_PACKAGES:
+        try:
+            tags[f"env.{name}"] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            tags[f"env.{name}"] = "not installed"
+    return tags
+
+
 def run_tags(stage: str, shift: str, method: str, profile: str, seed: int) -> dict[str, str]:
-    """The tags every run carries (the MLflow UI filters on them)."""
+    """The tags every run carries (the MLflow UI filters on them), with the package versions and
+    CPU that the bytes of its outputs depend on (:func:`environment_tags`)."""
     # The code that runs: a queued experiment's temp checkout (DVC_ROOT), not the store's repo.
     code = Path(os.environ.get("DVC_ROOT") or Path.cwd())
     tags = {"stage": stage, "shift": shift, "method": method, "profile": profile, "seed": str(seed),
-            **git_state(code)}
+            **git_state(code), **environment_tags()}
     for env, tag in (("DVC_STAGE", "dvc_stage"), ("DVC_EXP_NAME", "dvc_exp_name"),
                      ("DVC_EXP_BASELINE_REV", "dvc_exp_baseline_rev")):
         if os.environ.get(env):

@@ -75,6 +75,11 @@ def test_a_run_logs_params_per_step_values_metrics_tags_and_artifacts(tmp_path, 
     assert got.data.metrics["L_GT"] == 0.5
     assert got.data.tags["dvc_stage"] == "student@day2night-dualcross" and got.data.tags["method"] == "dualcross"
     assert {"git_sha", "git_dirty", "shift", "profile", "seed"} <= set(got.data.tags)
+    # the versions and CPU its bytes depend on
+    from importlib import metadata
+    assert got.data.tags["env.numpy"] == metadata.version("numpy") and got.data.tags["env.torch"] == metadata.version("torch")
+    assert got.data.tags["env.opencv-python-headless"] == metadata.version("opencv-python-headless")
+    assert got.data.tags["env.cpu"] and "family/model/stepping" in got.data.tags["env.cpu"]
     assert got.info.status == "FINISHED" and got.info.run_name == "student/day2night/dualcross"
     artifacts = [a.path for a in mlflow.MlflowClient(uri).list_artifacts(run_id)]
     assert artifacts == ["metrics.json"]
