@@ -126,3 +126,54 @@ def test_dial_section_and_figure(tmp_path):
                                          in row[4].text)
     shown = dial_figure(rs, context, tmp_path)
     assert shown.path is not None and shown.path.is_file()
+
+
+def test_dial_pictures_stack_one_sample_through_the_severities(tmp_path):
+    """The report's dial strip: per dial shift and method (LSS, DualCross) the same sample's
+    evaluation picture at each severity that has one, top to bottom, the legend only once; a
+    severity without pictures is named in the caption, and fewer than two rows give no strip."""
+    import numpy as np
+    from PIL import Image
+    from dualcross.report.figures import LEGEND_LINE_RGB, dial_strip, legend_top, pick_dial_pictures
+    from dualcross.viz import prediction_sheet, save_rgb
+    rng = np.random.default_rng(0)
+    classes = ["vehicle", "road", "lane"]
+
+    def picture(run, name, shade):
+        cams = [np.full((90, 160, 3), shade, np.uint8) for _ in range(6)]
+        pred, gt = (rng.random((3, 40, 40)) > 0.5 for _ in range(2))
+        sheet = prediction_sheet(cams, [f"CAM_{i}" for i in range(6)], pred, gt, classes, f"{run} {name}",
+                                 dataset="nuscenes")
+        save_rgb(tmp_path / "eval" / run / "pictures" / f"{name}.png", sheet)
+        return sheet
+
+    sheet = picture("day2night-lss-0", "0000_aa", 40)
+    for sev, shade in ((0, 200), (0.5, 120)):
+        picture(f"day2night-lss-0-night{sev:g}", "0000_aa", shade)
+        picture(f"day2night-lss-0-night{sev:g}", "0066_bb", shade)     # later samples are not shown
+    picture("day2night-dualcross-0", "0000_aa", 40)                    # one row only: no strip
+
+    top = legend_top(sheet)                # viz's legend footer starts at its grey line
+    assert top < sheet.shape[0] and tuple(sheet[top, 0]) == LEGEND_LINE_RGB
+    assert np.all(sheet[top] == LEGEND_LINE_RGB) and not np.all(sheet[top - 1] == LEGEND_LINE_RGB)
+
+    context = {"dial": {"shifts": ["day2night"], "methods": ["lss", "vanilla_da", "dualcross"],
+                        "severities": [0.0, 0.25, 0.5, 0.75], "main": {"day2night": 1.0}}}
+    shown = pick_dial_pictures(context, tmp_path / "eval", tmp_path / "figures", 0)["severity_dial"]
+    assert [s.path is not None for s in shown] == [True, False]
+    lss, dc = shown
+    assert lss.path.name == "picture-dial-day2night-lss-0.jpg"
+    assert "(0, 0.5, 1, top to bottom)" in lss.caption and "Not evaluated yet: severity 0.25, 0.75." in lss.caption
+    assert "evaluate@day2night-dualcross-0-night0.25" in dc.caption
+    strip = np.asarray(Image.open(lss.path).convert("RGB")).astype(int)
+    from dualcross.report.figures import DIAL_BAND
+    assert strip.shape == (3 * DIAL_BAND + 2 * top + sheet.shape[0], sheet.shape[1], 3)
+    # the rows in order of severity: the first camera's shade 200 (severity 0), 120, 40 (the main world)
+    y_cam = int(np.all(sheet[:, 150] == 40, axis=1).nonzero()[0][0])
+    shades = [int(strip[r * (DIAL_BAND + top) + DIAL_BAND + y_cam + 10, 150, 0]) for r in range(3)]
+    assert [abs(a - b) < 8 for a, b in zip(shades, (200, 120, 40))] == [True] * 3, shades
+    # same inputs, same bytes
+    again = dial_strip([("a", tmp_path / "eval" / "day2night-lss-0" / "pictures" / "0000_aa.png")] * 2,
+                       tmp_path / "x.jpg").read_bytes()
+    assert again == dial_strip([("a", tmp_path / "eval" / "day2night-lss-0" / "pictures" / "0000_aa.png")] * 2,
+                               tmp_path / "y.jpg").read_bytes()

@@ -8,6 +8,9 @@
 * ``iou-<shift>.png``: target-val IoU % per class, one bar per method (the mean over the seeds)
   with its 95 % interval as the error bar, and the paper's number as a black diamond where the
   paper has one (dualcross/report/paper_tables.yaml).
+* ``severity-dial.png`` (table ``severity_dial``): target-val IoU against the severity of night
+  and of rain; ``picture-dial-<shift>-<method>-<seed>.jpg``: one target-val sample's evaluation
+  picture at each severity, stacked, for LSS and DualCross (``pick_dial_pictures``).
 
 A figure whose inputs are missing is not drawn; the page says why instead. Each method keeps its
 colour in every figure. The bytes are a function of the inputs only: Agg, a fixed size and dpi,
@@ -413,7 +416,103 @@ def pick_pictures(context: dict, pictures: Path | None, out: Path | None = None)
                                      f"target-val sample `{f.stem}` (`{run}/pictures/{f.name}`)."))
         shown[shift] = entries
     shown.update(pick_detection_pictures(context, pictures, out, seed))
+    shown.update(pick_dial_pictures(context, pictures, out, seed))
     return shown
+
+
+DIAL_PICTURE_METHODS = ("lss", "dualcross")   # the dial's strips: source only, and ours
+LEGEND_LINE_RGB = (200, 200, 200)             # dualcross.viz.legend_strip's line over the legend
+DIAL_BAND = 30                                # px: the severity label above each row of a strip
+
+
+def legend_top(picture) -> int:
+    """The first row of an evaluation picture's legend footer (the grey line that
+    ``dualcross.viz.legend_strip`` draws over it), or the picture's height if it has none."""
+    import numpy as np
+    grey = np.all(picture == LEGEND_LINE_RGB, axis=(1, 2)).nonzero()[0]
+    grey = grey[grey > picture.shape[0] // 2]
+    return int(grey[-1]) if grey.size else picture.shape[0]
+
+
+def dial_strip(rows: list[tuple[str, Path]], target: Path) -> Path:
+    """The evaluation pictures ``rows`` ((label, PNG)) stacked top to bottom, each under a band
+    with its label, as one JPEG at ``target`` (deterministic: same bytes in, same out)."""
+    import cv2
+    import numpy as np
+    from dualcross.viz import BAR_RGB, put_text
+    images = []
+    for label, path in rows:
+        image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if image is None:
+            raise ValueError(f"{path}: not a readable picture")
+        images.append((label, image[:, :, ::-1]))             # BGR -> RGB for put_text
+    width = max(im.shape[1] for _, im in images)
+    blocks = []
+    for k, (label, im) in enumerate(images):
+        if k < len(images) - 1:      # the legend once, under the last row
+            im = im[:legend_top(im)]
+        band = np.empty((DIAL_BAND, width, 3), np.uint8)
+        band[...] = BAR_RGB
+        put_text(band, (6, 5), label, size=16, rgb=(255, 255, 255))
+        pad = np.full((im.shape[0], width - im.shape[1], 3), 255, np.uint8)
+        blocks += [band, np.concatenate([im, pad], axis=1)]
+    strip = np.ascontiguousarray(np.concatenate(blocks, axis=0)[:, :, ::-1])
+    ok, data = cv2.imencode(".jpg", strip, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+    target.parent.mkdir(parents=True, exist_ok=True)
+    target.write_bytes(data.tobytes())
+    return target
+
+
+def pick_dial_pictures(context: dict, pictures: Path | None, out: Path | None, seed: int) -> dict[str, list[Shown]]:
+    """With the severity dial chosen: per dial shift and method of ``DIAL_PICTURE_METHODS``, the
+    same target-val sample through the dial, one row per severity (the main world's from the main
+    run), from each evaluation's first picture (seed ``seed``): what the camera sees and what the
+    network predicts as night (rain) deepens. With ``out`` the strip is written there as
+    ``picture-dial-<shift>-<method>-<seed>.jpg``; without it nothing is drawn (no single file)."""
+    from dualcross.tables import severity_tag
+    dial = context.get("dial")
+    if not dial:
+        return {}
+    entries = []
+    for shift in dial["shifts"]:
+        factor = "night" if shift == "day2night" else "rain"
+        main = dial["main"][shift]
+        for method in (m for m in DIAL_PICTURE_METHODS if m in dial["methods"]):
+            runs = [(sev, f"{shift}-{method}-{seed}" + ("" if sev == main else f"-{severity_tag(shift, sev)}"))
+                    for sev in sorted(set(dial["severities"]) | {main})]
+            first = {}
+            for sev, run in runs:
+                folder = None if pictures is None else Path(pictures) / run / "pictures"
+                files = sorted(folder.glob("*.png")) if folder is not None and folder.is_dir() else []
+                if files:
+                    first[sev] = files[0]
+            what = f"{method_label(method)}, seed {seed}, {SHIFT_NAMES.get(shift, shift)}"
+            # one sample through every row: the main run's first, else the lowest severity's
+            name = (first.get(main) or next(iter(first.values()), None))
+            rows = [(sev, f"{factor} severity {sev:g}" + (" (the main world)" if sev == main else "") + f": {run}",
+                     first[sev].parent / name.name) for sev, run in runs
+                    if name is not None and sev in first and (first[sev].parent / name.name).is_file()]
+            if out is None or pictures is None:
+                entries.append(Shown("picture", "severity_dial", None, f"{what}: no dial strip, the report was run "
+                                     "without `--pictures` or a figures folder."))
+                continue
+            if len(rows) < 2:
+                missing = [f"evaluate@{run}" for sev, run in runs if sev not in first]
+                why = (f"`{repro_command(missing)}` makes them" if missing else
+                       "their first pictures are of different samples")
+                entries.append(Shown("picture", "severity_dial", None, f"{what}: no dial strip yet, fewer than two "
+                                     f"of its severities have the sample's picture ({why})."))
+                continue
+            path = dial_strip([(label, f) for _, label, f in rows],
+                              Path(out) / f"picture-dial-{shift}-{method}-{seed}.jpg")
+            shown_sevs = ", ".join(f"{sev:g}" for sev, _, _ in rows)
+            not_yet = [f"{sev:g}" for sev, _ in runs if sev not in {r[0] for r in rows}]
+            entries.append(Shown("picture", "severity_dial", path,
+                                 f"{what}: target-val sample `{name.stem}` through the dial, one row per {factor} "
+                                 f"severity ({shown_sevs}, top to bottom), each the picture of that severity's "
+                                 "evaluation: the cameras the network sees, its BEV prediction and the ground truth."
+                                 + (f" Not evaluated yet: severity {', '.join(not_yet)}." if not_yet else "")))
+    return {"severity_dial": entries}
 
 
 def pick_detection_pictures(context: dict, pictures: Path | None, out: Path | None, seed: int) -> dict[str, list[Shown]]:

@@ -223,6 +223,8 @@ def render_page(doc: Document, claims: list[dict], context: dict, figures: dict[
     if figures.get("severity_dial"):
         body.append('<section id="severity-dial"><h2>The domain-shift dial</h2>\n'
                     + render_figure(figures["severity_dial"][0], "target-val IoU against the severity of the shift")
+                    + "".join("\n" + render_figure(p, "a target-val sample through the dial")
+                              for p in pictures.get("severity_dial", []))
                     + "\n</section>")
     if figures.get("lidar_density"):
         body.append('<section id="lidar-density"><h2>LiDAR density</h2>\n'
