@@ -122,6 +122,16 @@ def test_dial_section_and_figure(tmp_path):
                and r[0].text == "Day → Night")
     assert section.blocks[1].header[3] == "severity 0: this pipeline"
     assert row[3].text == "31.0 ± 2.5" and row[7].text == "11.0 ± 2.5"
+    # paired by seed: what night costs LSS (10 - 30), and DualCross's cost (15 - 32) minus LSS's
+    assert section.blocks[1].header[8:] == ("main world − severity 0: this pipeline",
+                                            "that change − LSS's: this pipeline")
+    assert row[8].text == "-20.0 ± 0.0, n = 3" and row[9].kind == "blank"
+    dc = next(r for r in section.blocks[1].rows if r[1].text == "DualCross" and r[2].text == "vehicle"
+              and r[0].text == "Day → Night")
+    assert dc[8].text == "-17.0 ± 0.0, n = 3" and dc[9].text == "+3.0 ± 0.0, n = 3"
+    va = next(r for r in section.blocks[1].rows if r[1].text == "Vanilla DA" and r[2].text == "vehicle"
+              and r[0].text == "Day → Night")
+    assert va[8].kind == "blank" and va[9].kind == "blank"        # no runs: no change
     assert row[4].kind == "not_run" and ("pipelines/evaluate/day2night-2/dvc.yaml:evaluate@day2night-lss-2-night0.25"
                                          in row[4].text)
     shown = dial_figure(rs, context, tmp_path)

@@ -686,8 +686,25 @@ def dial_section(lookup: "Lookup", context: dict) -> Section:
             "domain (night, rain) at severities 0, 0.25, 0.5 and 0.75, retrains the DA students on each and "
             "evaluates LSS, Vanilla DA and DualCross on each. No paper has these numbers.",))
     severities = sorted(set(dial["severities"]) | set(dial["main"].values()))
-    header = ("shift", "method", "class") + tuple(f"severity {v:g}: this pipeline" for v in severities)
+    low = min(severities)
+    base = "lss" if "lss" in dial["methods"] else dial["methods"][0]   # source only: the row the others are read against
+    header = (("shift", "method", "class") + tuple(f"severity {v:g}: this pipeline" for v in severities)
+              + (f"main world − severity {low:g}: this pipeline",
+                 f"that change − {method_label(base)}'s: this pipeline"))
     rows = []
+
+    def change(shift: str, method: str, cls: str) -> dict[int, float]:
+        """{seed: IoU in the main world − IoU at the lowest severity} (the same seed's runs)."""
+        at_main = lookup.seeds(shift, method, cls)
+        at_low = lookup.seeds(shift, f"{method}@{severity_tag(shift, low)}", cls)
+        return {s: at_main[s] - at_low[s] for s in sorted(set(at_main) & set(at_low))}
+
+    def diff_cell(values: list[float]) -> Cell:
+        if not values:
+            return Cell("—", "blank")
+        mean, ci = mean_ci(values)
+        return Cell(f"{mean:+.1f}" + ("" if ci is None else f" ± {ci:.1f}") + f", n = {len(values)}", "ours")
+
     for shift in dial["shifts"]:
         for method in dial["methods"]:
             for cls in ("vehicle", "road", "lane"):
@@ -704,12 +721,18 @@ def dial_section(lookup: "Lookup", context: dict) -> Section:
                             [f"evaluate@{shift}-{method}-{seed}{tail}" for seed in context["seeds"]]) + "`", "not_run"))
                     else:
                         cells.append(Cell("—", "blank"))
+                ours, source_only = change(shift, method, cls), change(shift, base, cls)
+                cells.append(diff_cell(list(ours.values())))
+                cells.append(Cell("—", "blank") if method == base else
+                              diff_cell([ours[s] - source_only[s] for s in ours if s in source_only]))
                 rows.append(tuple(cells))
     intro = ("Target-val IoU %, mean ± half-width of the 95 % interval over the seeds, with the target domain "
              "rendered at each severity (`world.illumination.severity` for night, `world.weather.severity` for "
              "rain; 0: rendered as day / dry, the same scenes); the main world's severity is the main runs. Only the "
              "target images change: the teachers and LSS are the main runs, Vanilla DA and DualCross are retrained "
-             "per severity. Figure: `reports/figures/severity-dial.png`.")
+             f"per severity. The last two columns are paired by seed: what the shift costs a method (its IoU in the "
+             f"main world minus at severity {low:g}), and that cost minus {method_label(base)}'s (above 0: the method "
+             f"loses less than {method_label(base)}). Figure: `reports/figures/severity-dial.png`.")
     return Section("table-severity_dial", title, (intro, Table(header, tuple(rows))))
 
 
