@@ -377,7 +377,13 @@ def jpeg_copy(source: Path, target: Path) -> Path:
     image = cv2.imread(str(source), cv2.IMREAD_COLOR)
     if image is None:
         raise ValueError(f"{source}: not a readable picture")
-    ok, data = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+    return write_jpeg(image, target)
+
+
+def write_jpeg(image_bgr, target: Path) -> Path:
+    """A BGR uint8 image as a JPEG of ``JPEG_QUALITY`` at ``target`` (same pixels, same bytes)."""
+    import cv2
+    ok, data = cv2.imencode(".jpg", image_bgr, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
     target.parent.mkdir(parents=True, exist_ok=True)
     target.write_bytes(data.tobytes())
     return target
@@ -456,11 +462,7 @@ def dial_strip(rows: list[tuple[str, Path]], target: Path) -> Path:
         put_text(band, (6, 5), label, size=16, rgb=(255, 255, 255))
         pad = np.full((im.shape[0], width - im.shape[1], 3), 255, np.uint8)
         blocks += [band, np.concatenate([im, pad], axis=1)]
-    strip = np.ascontiguousarray(np.concatenate(blocks, axis=0)[:, :, ::-1])
-    ok, data = cv2.imencode(".jpg", strip, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
-    target.parent.mkdir(parents=True, exist_ok=True)
-    target.write_bytes(data.tobytes())
-    return target
+    return write_jpeg(np.ascontiguousarray(np.concatenate(blocks, axis=0)[:, :, ::-1]), target)
 
 
 def pick_dial_pictures(context: dict, pictures: Path | None, out: Path | None, seed: int) -> dict[str, list[Shown]]:
@@ -469,33 +471,33 @@ def pick_dial_pictures(context: dict, pictures: Path | None, out: Path | None, s
     run), from each evaluation's first picture (seed ``seed``): what the camera sees and what the
     network predicts as night (rain) deepens. With ``out`` the strip is written there as
     ``picture-dial-<shift>-<method>-<seed>.jpg``; without it nothing is drawn (no single file)."""
-    from dualcross.tables import severity_tag
+    from dualcross.tables import DIAL_FACTORS, severity_tag
     dial = context.get("dial")
     if not dial:
         return {}
     entries = []
     for shift in dial["shifts"]:
-        factor = "night" if shift == "day2night" else "rain"
+        factor = DIAL_FACTORS[shift][0]
         main = dial["main"][shift]
         for method in (m for m in DIAL_PICTURE_METHODS if m in dial["methods"]):
+            what = f"{method_label(method)}, seed {seed}, {SHIFT_NAMES.get(shift, shift)}"
+            if out is None or pictures is None:
+                entries.append(Shown("picture", "severity_dial", None, f"{what}: no dial strip, the report was run "
+                                     "without `--pictures` or a figures folder."))
+                continue
             runs = [(sev, f"{shift}-{method}-{seed}" + ("" if sev == main else f"-{severity_tag(shift, sev)}"))
                     for sev in sorted(set(dial["severities"]) | {main})]
             first = {}
             for sev, run in runs:
-                folder = None if pictures is None else Path(pictures) / run / "pictures"
-                files = sorted(folder.glob("*.png")) if folder is not None and folder.is_dir() else []
+                folder = Path(pictures) / run / "pictures"
+                files = sorted(folder.glob("*.png")) if folder.is_dir() else []
                 if files:
                     first[sev] = files[0]
-            what = f"{method_label(method)}, seed {seed}, {SHIFT_NAMES.get(shift, shift)}"
             # one sample through every row: the main run's first, else the lowest severity's
             name = (first.get(main) or next(iter(first.values()), None))
             rows = [(sev, f"{factor} severity {sev:g}" + (" (the main world)" if sev == main else "") + f": {run}",
                      first[sev].parent / name.name) for sev, run in runs
                     if name is not None and sev in first and (first[sev].parent / name.name).is_file()]
-            if out is None or pictures is None:
-                entries.append(Shown("picture", "severity_dial", None, f"{what}: no dial strip, the report was run "
-                                     "without `--pictures` or a figures folder."))
-                continue
             if len(rows) < 2:
                 missing = [f"evaluate@{run}" for sev, run in runs if sev not in first]
                 why = (f"`{repro_command(missing)}` makes them" if missing else

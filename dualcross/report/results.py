@@ -462,6 +462,11 @@ def paired_difference(lookup: "Lookup", shift: str, method: str, base: str, cls:
     return round(mean, 3), None if ci is None else round(ci, 3), len(common)
 
 
+def format_diff(mean: float, ci: float | None, n: int) -> str:
+    """A seed-paired difference cell: ``+1.2 ± 0.9, n = 3`` (no interval for one seed)."""
+    return f"{mean:+.1f}" + ("" if ci is None else f" ± {ci:.1f}") + f", n = {n}"
+
+
 def diff_table_section(table: PaperTable, lookup: "Lookup", records: list[dict], context: dict) -> Section:
     """A paper table whose columns may each have their own shift and whose difference columns
     (metric ``iou_diff``) print a row minus the table's first row: ours is the seed-paired
@@ -500,8 +505,7 @@ def diff_table_section(table: PaperTable, lookup: "Lookup", records: list[dict],
                     cells.append(why_missing(ours_id, c.shift, context, lookup) if format_mean(
                         lookup.aggregate(c.shift, ours_id, c.cls)) is None else why_missing(base, c.shift, context, lookup))
                 else:
-                    mean, ci, n = d
-                    cells.append(Cell(f"{mean:+.1f}" + ("" if ci is None else f" ± {ci:.1f}") + f", n = {n}", "ours"))
+                    cells.append(Cell(format_diff(*d), "ours"))
             cells.append(paper_cell(row.value(c.id)))
         rows.append(tuple(cells))
     where = "; ".join(f"{sh}: {_provenance(records, sh)}" for sh in shifts)
@@ -702,8 +706,7 @@ def dial_section(lookup: "Lookup", context: dict) -> Section:
     def diff_cell(values: list[float]) -> Cell:
         if not values:
             return Cell("—", "blank")
-        mean, ci = mean_ci(values)
-        return Cell(f"{mean:+.1f}" + ("" if ci is None else f" ± {ci:.1f}") + f", n = {len(values)}", "ours")
+        return Cell(format_diff(*mean_ci(values), len(values)), "ours")
 
     for shift in dial["shifts"]:
         for method in dial["methods"]:
