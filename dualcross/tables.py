@@ -10,9 +10,11 @@ table                       runs
 ==========================  =========================================================================
 main                        every method of ``methods`` on every shift of ``shifts`` (the shift tables,
                             the domain-gap blocks, the claims)
-baselines                   monolayout, oft on every shift of ``shifts`` (their rows of the shift tables)
+baselines                   monolayout, oft on every shift of ``shifts`` (their rows of the shift tables),
+                            and on lyft2nuscenes when that table is chosen too
 lyft2nuscenes               lyft2nuscenes: every method of ``methods`` (outside the default ``shifts``: the
-                            default run stays what one session on a 2-core machine trains)
+                            default run stays what one session on a 2-core machine trains); with
+                            ``baselines`` also MonoLayout and OFT, the rows of its table
 ablation_modules            day2night: lss, lss_dp, wide_aug, vanilla_da, depth_supv_da, dualcross
 naive_lidar_supervision     boston2singapore, dry2rain, nuscenes2lyft: lss, lss_dp, dualcross
 mixed_domain                boston2singapore: lss, vanilla_da, progressive_da, dualcross
@@ -298,12 +300,17 @@ def runs(tables: list[str], shifts: list[str], methods: list[str], seeds: list[i
     is the main run itself."""
     pairs: dict[tuple[str, str, int], None] = {}       # (shift, method, sweeps; 0 = the main cache)
     chosen = expand(tables)
+    # the tables that cover ``shifts`` (main, baselines) also cover Lyft→nuScenes when its table is
+    # chosen: its table has MonoLayout and OFT rows, and `all` fills them without a `shifts` edit
+    # (for main that adds nothing: the lyft2nuscenes table already runs every method of ``methods``)
+    covered = list(dict.fromkeys(list(shifts) + (list(TABLES["lyft2nuscenes"].shifts)
+                                                 if "lyft2nuscenes" in chosen else [])))
     for name in chosen:
         if name in DETECTION_TABLES:
             continue
         t = TABLES[name]
         for sweeps in (t.sweeps or (0,)):
-            for shift in (t.shifts if t.shifts is not None else shifts):
+            for shift in (t.shifts if t.shifts is not None else covered):
                 for method in (t.methods if t.methods is not None else methods):
                     if method not in METHODS or METHODS[method].kind == "teacher" or METHODS[method].detection_only:
                         raise TablesError(f"table {name!r}: {method!r} is not a segmentation student method of "

@@ -64,7 +64,7 @@ def test_tables_share_runs_and_nothing_is_trained_twice():
                                          "monolayout")}
              | {("dry2rain", m) for m in ("vanilla_da", "dualcross_no_dp", "dualcross", "dualcross_no_da", "dualcross_d1")}
              | {("nuscenes2lyft", m) for m in ("dualcross_no_scale_fov", "dualcross_no_fov", "dualcross")}
-             | {("lyft2nuscenes", "lss")}
+             | {("lyft2nuscenes", m) for m in ("lss", "monolayout", "oft")}
              | {("day2night", m) for m in ("input_fusion_teacher", "lidar_teacher_on_target")}
              | {("day2night", m) for m in ("frozen_depth_lss", "frozen_depth_da", "frozen_depth_dualcross")}
              | {(s, m) for s in ("boston2singapore", "dry2rain", "nuscenes2lyft") for m in ("lss", "lss_dp", "dualcross")}
@@ -73,6 +73,20 @@ def test_tables_share_runs_and_nothing_is_trained_twice():
     main_runs = {k for k in runs(["all"], ["day2night"], ["lss"], [0])["student"]
                  if "-sweeps" not in k and not k.split("-")[-1].startswith(("night", "rain"))}
     assert {k.rsplit("-", 1)[0] for k in main_runs} == {f"{s}-{m}" for s, m in pairs}
+
+
+def test_lyft2nuscenes_gets_the_baselines_rows_when_both_tables_are_chosen():
+    """The Lyft→nuScenes table has MonoLayout and OFT rows: `baselines` covers that shift when
+    its table is chosen, so `all` fills every cell of it without a `shifts` edit, and it is the
+    same run list as that shift put in `shifts`."""
+    def pairs(r):
+        return {k.rsplit("-", 1)[0] for k in r["student"]}
+    assert not any(k.startswith("lyft2nuscenes") for k in pairs(runs(["main", "baselines"], SHIFTS, METHODS, [0])))
+    assert {"lyft2nuscenes-monolayout", "lyft2nuscenes-oft"} <= pairs(runs(["baselines", "lyft2nuscenes"], SHIFTS,
+                                                                             METHODS, [0]))
+    assert not any(k.startswith("lyft2nuscenes-mono") for k in pairs(runs(["lyft2nuscenes"], SHIFTS, METHODS, [0])))
+    chosen = ["main", "baselines", "lyft2nuscenes", "ablation_modules"]
+    assert runs(chosen, SHIFTS, METHODS, [0, 1]) == runs(chosen, SHIFTS + ["lyft2nuscenes"], METHODS, [0, 1])
 
 
 def test_unknown_and_planned_tables_are_refused_by_the_params_check(tmp_path):
