@@ -51,7 +51,8 @@ def pipeline(tmp_path_factory):
                 ["git", "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "smoke"]):
         _run(cmd, root, env)
     log = _run([sys.executable, "-m", "dualcross.runner", "-j", "2"], root, env)
-    return root, env, log
+    yield root, env, log
+    shutil.rmtree(root, ignore_errors=True)     # 0.7 GB of checkpoints, cache and runs: free it for the next module
 
 
 def test_every_stage_ran(pipeline):
