@@ -8,6 +8,33 @@ import pytest
 import yaml
 
 REPO = Path(__file__).resolve().parents[1]
+TMP_NEEDED_GB = 2.0     # the suite's peak under its temporary folder, measured: 1.8 GB (the end-to-end pipeline)
+
+
+def _tmp_room(config) -> tuple[Path, float]:
+    """The temporary folder the suite writes under, and its free GB."""
+    import shutil
+    import tempfile
+    base = Path(config.option.basetemp or tempfile.gettempdir())
+    while not base.exists():
+        base = base.parent
+    return base, shutil.disk_usage(base).free / 1e9
+
+
+def pytest_report_header(config):
+    base, free = _tmp_room(config)
+    return f"temporary folder {base}: {free:.1f} GB free (the suite needs about {TMP_NEEDED_GB:.0f} GB)"
+
+
+def pytest_sessionstart(session):
+    """Say so when the temporary folder is too small (even with -q), so that a full disk reads as
+    that and not as an OSError deep in a fixture."""
+    base, free = _tmp_room(session.config)
+    if free < TMP_NEEDED_GB:
+        session.config.get_terminal_writer().line(
+            f"WARNING: the temporary folder {base} has {free:.1f} GB free and the suite needs about "
+            f"{TMP_NEEDED_GB:.0f} GB: expect 'No space left on device' (set TMPDIR or --basetemp elsewhere)",
+            red=True)
 
 
 def smoke_params(tmp: Path, **overrides) -> Path:
