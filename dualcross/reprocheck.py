@@ -17,7 +17,10 @@ The check a reader of the results would make, done for them:
 It exits 0 when everything is identical and 1 listing each stage and output that differs. The
 same commit gives the same bytes only on the same kind of machine (``precision: auto`` picks bf16
 or fp32 from the CPU, and other CPUs round differently): the check prints the CPU's bf16 support
-beside the result, and the commit's ``metrics/eval/*.json`` say which precision made them.
+beside the result, and the commit's ``metrics/eval/*.json`` say which precision made them. When
+those were made in another precision than this machine would use, the check stops before running
+anything (``--anyway`` runs it regardless). The world's bytes depend on the CPU too, through the
+vector code numpy's loops and OpenBLAS pick (printed beside the CPU's bf16 support).
 The clone is removed after a passing check (``--keep`` keeps it) and kept after a failing one.
 """
 from __future__ import annotations
@@ -94,6 +97,40 @@ def cpu_bf16() -> str:
     return "AMX" if torch.cpu._is_amx_tile_supported() else "AVX512-BF16, no AMX"
 
 
+def simd() -> str:
+    """The vector code numpy and OpenBLAS chose on this CPU: the world's bytes depend on it (numpy's
+    dispatched loops and OpenBLAS's kernel round differently), as training's depend on bf16."""
+    try:
+        from numpy._core._multiarray_umath import __cpu_features__ as features
+    except ImportError:
+        features = {}
+    levels = [lvl for lvl in ("X86_V4", "X86_V3", "X86_V2") if features.get(lvl)]
+    try:
+        from threadpoolctl import threadpool_info
+        blas = next((i.get("architecture") for i in threadpool_info() if i.get("internal_api") == "openblas"), None)
+    except ImportError:
+        blas = None
+    return f"numpy {levels[0] if levels else 'baseline'}" + (f", OpenBLAS {blas}" if blas else "")
+
+
+def precision_mismatch(root: Path, rev: str, clone: Path, paths: list[str]) -> list[str]:
+    """The committed metrics files among ``paths`` made in another precision than this machine would
+    use for the clone's params (``precision: auto`` is bf16 only on a CPU with native bf16): such
+    results cannot come out the same here, whatever the code does."""
+    import json
+    import torch
+    from dualcross import config
+    from dualcross.runtime import resolve_precision
+    made = {path: json.loads(_git(root, "show", f"{rev}:{path}")).get("precision")
+            for path in paths if path.startswith("metrics/eval/") and path.endswith(".json")}
+    if not any(made.values()):
+        return []
+    ev = config.load(clone / "params.yaml").eval
+    device = torch.device("cuda" if ev.device in ("auto", "cuda") and torch.cuda.is_available() else "cpu")
+    here = resolve_precision(ev.precision, device)
+    return [f"{path}: made in {p}, this machine runs {here}" for path, p in sorted(made.items()) if p and p != here]
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("targets", nargs="+", metavar="STAGE",
@@ -103,6 +140,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--dir", type=Path, default=None,
                     help=f"where to clone (default {CLONE_DIR}/<commit> in this repository; it must not exist)")
     ap.add_argument("--keep", action="store_true", help="keep the clone after a passing check")
+    ap.add_argument("--anyway", action="store_true",
+                    help="run even when the committed metrics were made in another precision than this machine uses")
     args = ap.parse_args(argv)
 
     root = Path(_git(Path.cwd(), "rev-parse", "--show-toplevel").strip())
@@ -145,7 +184,16 @@ def main(argv: list[str] | None = None) -> int:
             for file in [f for f in tracked if f == path or f.startswith(path.rstrip("/") + "/")]:
                 (clone / file).unlink(missing_ok=True)
                 removed += 1
-    cpu = cpu_bf16()
+    cpu = f"{cpu_bf16()}; {simd()}"
+    mismatch = precision_mismatch(root, rev, clone, [p for s in stages for p, _ in committed.get(s, ())])
+    if mismatch and not args.anyway:
+        print(f"reprocheck: {len(mismatch)} committed metrics file(s) of these stages were made in another precision "
+              f"than this machine (CPU: {cpu}) uses, so they cannot be reproduced here; run the check on the "
+              f"machine kind that made them (README, 'The committed results'), or pass --anyway to run it regardless:\n"
+              + "\n".join("  " + line for line in mismatch[:5]) + ("\n  ..." if len(mismatch) > 5 else ""),
+              file=sys.stderr)
+        shutil.rmtree(clone)
+        return 2
     print(f"reprocheck: commit {rev[:12]}, {len(stages)} stage(s) to reproduce in {os.path.relpath(clone, root)} "
           f"(CPU: {cpu}); deleted their {removed} git-tracked output file(s) there first")
 

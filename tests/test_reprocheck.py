@@ -89,3 +89,33 @@ def test_forget_drops_only_the_chosen_entries_and_of_stages_reads_each_stage_fro
     entries = {"dvc.lock": {"a": (("a.txt", "old"),)}, "pipelines/k/dvc.lock": {"a": (("a.txt", "1"),)}}
     assert of_stages(entries, {"a": "pipelines/k/dvc.lock"}, ["a"]) == {"a": (("a.txt", "1"),)}
     assert of_stages({"dvc.lock": entries["dvc.lock"]}, {"a": "pipelines/k/dvc.lock"}, ["a"]) == {}
+
+
+def test_results_made_in_another_precision_stop_the_check_before_it_runs(tiny_dvc_repo, tmp_path):
+    """Metrics committed from another precision than this machine's cannot come out the same: the
+    check says so at once (naming the file) instead of after hours of training; --anyway goes on to run it."""
+    import json
+    import shutil
+    from tests.conftest import REPO
+    repo, env = tiny_dvc_repo.path, tiny_dvc_repo.env
+    shutil.copy(REPO / "params.yaml", repo / "params.yaml")
+    (repo / "dvc.yaml").write_text("""stages:
+  evaluate:
+    cmd: python -c "import json, os; os.makedirs('metrics/eval', exist_ok=True); json.dump(dict(precision='fp16'), open('metrics/eval/a.json', 'w'))"
+    metrics: [{metrics/eval/a.json: {cache: false}}]
+""")
+    subprocess.run([sys.executable, "-m", "dvc", "repro", "-q"], cwd=repo, env=env, check=True, capture_output=True)
+    assert json.loads((repo / "metrics/eval/a.json").read_text()) == {"precision": "fp16"}   # no machine runs fp16
+    subprocess.run(["git", "add", "-A"], cwd=repo, env=env, check=True)
+    subprocess.run(["git", "commit", "-q", "-m", "results"], cwd=repo, env=env, check=True)
+
+    done = check(repo, env, tmp_path / "clone", "evaluate")
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert "metrics/eval/a.json: made in fp16, this machine runs " in done.stderr and "--anyway" in done.stderr
+    assert "numpy " in done.stderr                                          # the CPU's vector level is named
+    assert not (tmp_path / "clone").exists()                                # nothing left to clean up
+
+    done = subprocess.run([sys.executable, "-m", "dualcross.reprocheck", "-j", "1", "--anyway", "--dir",
+                           str(tmp_path / "clone"), "evaluate"], cwd=repo, env=env, capture_output=True, text=True,
+                          timeout=300)
+    assert "1 stage(s) to reproduce" in done.stdout and "made in fp16" not in done.stderr   # it goes on to run
