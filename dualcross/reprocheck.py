@@ -126,6 +126,7 @@ def precision_mismatch(root: Path, rev: str, clone: Path, paths: list[str]) -> l
     if not any(made.values()):
         return []
     ev = config.load(clone / "params.yaml").eval
+    # Not runtime.resolve_device: it claims a GPU when several are visible, and this only asks which kind.
     device = torch.device("cuda" if ev.device in ("auto", "cuda") and torch.cuda.is_available() else "cpu")
     here = resolve_precision(ev.precision, device)
     return [f"{path}: made in {p}, this machine runs {here}" for path, p in sorted(made.items()) if p and p != here]
