@@ -22,6 +22,12 @@ those were made in another precision than this machine would use, the check stop
 anything (``--anyway`` runs it regardless). The world's bytes depend on the CPU too, through the
 vector code numpy's loops and OpenBLAS pick (printed beside the CPU's bf16 support).
 The clone is removed after a passing check (``--keep`` keeps it) and kept after a failing one.
+
+``--twice`` checks the same property on any machine, whatever made the committed results: it makes
+two fresh clones (``<dir>-a``, ``<dir>-b``), prepares both as above and runs the chosen stages in
+both at the same time (so each runs while the other loads the machine), then compares the two runs
+with each other: every output hash of the chosen stages, every git-tracked file. It exits 0 when the
+two agree to the bit, and prints, for information, how many of the stages also match the commit.
 """
 from __future__ import annotations
 
@@ -70,22 +76,35 @@ def forget(clone: Path, lock_of: dict[str, str], stages: list[str]) -> None:
                         (data.get("stages") or {}).pop(stage, None)
 
 
-def compare(committed: dict[str, tuple], fresh: dict[str, tuple], stages: list[str]) -> list[str]:
+def compare(committed: dict[str, tuple], fresh: dict[str, tuple], stages: list[str],
+            names: tuple[str, str] = ("committed", "fresh")) -> list[str]:
     """One line per stage of ``stages`` whose outputs in ``fresh`` differ from ``committed``
-    (a missing entry on either side is a difference too)."""
+    (a missing entry on either side is a difference too). ``names`` label the two sides: the
+    defaults, or the two runs of ``--twice`` (``("run a", "run b")``)."""
     lines = []
     for stage in stages:
         if stage not in committed:
-            lines.append(f"{stage}: not in the commit's lock files (the results were committed without it)")
+            lines.append(f"{stage}: not in the commit's lock files (the results were committed without it)"
+                         if names[0] == "committed" else f"{stage}: {names[0]} wrote no lock entry")
             continue
         if stage not in fresh:
-            lines.append(f"{stage}: the fresh run wrote no lock entry")
+            lines.append(f"{stage}: the {names[1]} run wrote no lock entry" if names[1] == "fresh"
+                         else f"{stage}: {names[1]} wrote no lock entry")
             continue
         old, new = dict(committed[stage]), dict(fresh[stage])
         for path in sorted(set(old) | set(new)):
             if old.get(path) != new.get(path):
-                lines.append(f"{stage}: {path}: committed {old.get(path)}, fresh {new.get(path)}")
+                lines.append(f"{stage}: {path}: {names[0]} {old.get(path)}, {names[1]} {new.get(path)}")
     return lines
+
+
+def differing_files(a: Path, b: Path, paths: list[str]) -> list[str]:
+    """The files among ``paths`` (relative) whose bytes differ between the trees ``a`` and ``b``, or
+    that are missing from either (a tracked output neither run wrote back counts too)."""
+    def digest(path: Path) -> str | None:
+        import hashlib
+        return hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file() else None
+    return [path for path in sorted(paths) if (d := digest(a / path)) is None or d != digest(b / path)]
 
 
 def cpu_bf16() -> str:
@@ -132,29 +151,18 @@ def precision_mismatch(root: Path, rev: str, clone: Path, paths: list[str]) -> l
     return [f"{path}: made in {p}, this machine runs {here}" for path, p in sorted(made.items()) if p and p != here]
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("targets", nargs="+", metavar="STAGE",
-                    help="the stages to reproduce, as the runner takes them ('evaluate@day2night-*-0', quoted); "
-                         "what they depend on runs too")
-    ap.add_argument("-j", "--jobs", type=int, default=max(1, os.cpu_count() or 1), help="stages at once")
-    ap.add_argument("--dir", type=Path, default=None,
-                    help=f"where to clone (default {CLONE_DIR}/<commit> in this repository; it must not exist)")
-    ap.add_argument("--keep", action="store_true", help="keep the clone after a passing check")
-    ap.add_argument("--anyway", action="store_true",
-                    help="run even when the committed metrics were made in another precision than this machine uses")
-    args = ap.parse_args(argv)
+class Prepared:
+    """A fresh clone made ready by :func:`prepare`: its stages, their committed outputs."""
 
-    root = Path(_git(Path.cwd(), "rev-parse", "--show-toplevel").strip())
-    rev = _git(root, "rev-parse", "HEAD").strip()
-    clone = args.dir or root / CLONE_DIR / rev[:12]
-    if clone.exists():
-        print(f"reprocheck: {clone} exists; remove it (a fresh clone is the point) or pass --dir", file=sys.stderr)
-        return 2
-    dirty = [line for line in _git(root, "status", "--porcelain", "--untracked-files=no").splitlines()]
-    if dirty:
-        print(f"reprocheck: note: the working tree differs from HEAD in {len(dirty)} tracked file(s); "
-              f"the check is of the commit {rev[:12]}, not of them")
+    def __init__(self, clone: Path, pipeline, stages: list[str], chain: set[str], committed: dict, removed: int):
+        self.clone, self.pipeline, self.stages, self.chain = clone, pipeline, stages, chain
+        self.committed, self.removed = committed, removed
+
+
+def prepare(root: Path, rev: str, clone: Path, targets: list[str]) -> Prepared | str:
+    """Clone ``rev`` into ``clone`` with an empty DVC cache of its own, drop the lock entries of
+    ``targets`` and everything upstream there and delete their git-tracked outputs (steps 1-2 of
+    the module docstring). A message (str) instead when it cannot."""
     clone.parent.mkdir(parents=True, exist_ok=True)
     subprocess.run(["git", "clone", "--quiet", "--no-checkout", str(root), str(clone)], check=True)
     subprocess.run(["git", "-C", str(clone), "checkout", "--quiet", "--detach", rev], check=True)
@@ -166,15 +174,13 @@ def main(argv: list[str] | None = None) -> int:
     with Repo(str(clone)) as repo:
         cache = Path(repo.cache.local.path).resolve()
     if not cache.is_relative_to(clone.resolve()) or (cache.exists() and any(cache.iterdir())):
-        print(f"reprocheck: the clone's DVC cache {cache} is not a new folder inside it", file=sys.stderr)
-        return 2
+        return f"the clone's DVC cache {cache} is not a new folder inside it"
 
     pipeline = pipeline_graph(clone)
     try:
-        chain = with_upstream(pipeline.order, pipeline.upstream, args.targets, pipeline.address)
+        chain = with_upstream(pipeline.order, pipeline.upstream, targets, pipeline.address)
     except ValueError as err:
-        print(f"reprocheck: {err}", file=sys.stderr)
-        return 2
+        return str(err)
     stages = [s for s in pipeline.order if s in chain]
     committed = of_stages(committed_outputs(root, rev), pipeline.lock, stages)
     forget(clone, pipeline.lock, stages)
@@ -185,35 +191,143 @@ def main(argv: list[str] | None = None) -> int:
             for file in [f for f in tracked if f == path or f.startswith(path.rstrip("/") + "/")]:
                 (clone / file).unlink(missing_ok=True)
                 removed += 1
+    return Prepared(clone, pipeline, stages, chain, committed, removed)
+
+
+def runner_command(jobs: int, targets: list[str]) -> tuple[list[str], dict]:
+    """The runner's command line and environment for a clone: the caller's settings stay out, DVC's
+    and MLflow's (the clone's own cache and store: a check adds no runs to the user's), this
+    project's, and Python's import path (the clone's code runs)."""
+    env = {k: v for k, v in os.environ.items()
+           if not k.startswith(ENV_DROPPED_PREFIXES) and k not in ENV_DROPPED}
+    env["PATH"] = os.path.dirname(sys.executable) + os.pathsep + os.environ.get("PATH", "")
+    return [sys.executable, "-m", "dualcross.runner", "-j", str(max(1, jobs)), *targets], env
+
+
+def fresh_problems(prep: Prepared) -> tuple[dict[str, tuple], list[str]]:
+    """(the outputs the clone's run wrote for the chosen stages, the stages ``dvc status`` there
+    does not call up to date, as lines)."""
+    fresh = {lock: lock_outputs(prep.clone, [lock]) for lock in set(prep.pipeline.lock.values())}
+    stale = sorted(stale_stages(prep.clone, pipeline_graph(prep.clone)) & prep.chain)
+    return (of_stages(fresh, prep.pipeline.lock, prep.stages),
+            [f"{stage}: dvc status says it is not up to date in {prep.clone.name}" for stage in stale])
+
+
+def twice(root: Path, rev: str, base: Path, args) -> int:
+    """``--twice``: two fresh clones run the same stages side by side and are compared with each
+    other (module docstring)."""
+    clones = [base.with_name(base.name + "-a"), base.with_name(base.name + "-b")]
+    for clone in clones:
+        if clone.exists():
+            print(f"reprocheck: {clone} exists; remove it (a fresh clone is the point) or pass --dir",
+                  file=sys.stderr)
+            return 2
+    preps = []
+    for clone in clones:
+        prep = prepare(root, rev, clone, args.targets)
+        if isinstance(prep, str):
+            print(f"reprocheck: {prep}", file=sys.stderr)
+            return 2
+        preps.append(prep)
+    a, b = preps
+    cpu = f"{cpu_bf16()}; {simd()}"
+    each = max(1, args.jobs // 2)
+    log = b.clone / "reprocheck-run.log"
+    print(f"reprocheck --twice: commit {rev[:12]}, {len(a.stages)} stage(s) run in two fresh clones at once, "
+          f"{each} at a time in each ({os.path.relpath(a.clone, root)}, {os.path.relpath(b.clone, root)}; "
+          f"CPU: {cpu}); the second clone's output goes to {os.path.relpath(log, root)}")
+    cmd, env = runner_command(each, args.targets)
+    with open(log, "w") as out:
+        second = subprocess.Popen(cmd, cwd=b.clone, env=env, stdout=out, stderr=subprocess.STDOUT)
+        try:
+            rc_a = subprocess.run(cmd, cwd=a.clone, env=env).returncode
+        finally:
+            rc_b = second.wait()
+    failed = [f"{p.clone.name} (exit {rc})" for p, rc in ((a, rc_a), (b, rc_b)) if rc != 0]
+    if failed:
+        print(f"reprocheck: the run failed in {', '.join(failed)}; the clones are kept in "
+              f"{os.path.relpath(base.parent, root)}", file=sys.stderr)
+        return rc_a or rc_b
+
+    (out_a, stale_a), (out_b, stale_b) = fresh_problems(a), fresh_problems(b)
+    problems = compare(out_a, out_b, a.stages, names=("run a", "run b")) + stale_a + stale_b
+    tracked = [p for p in _git(a.clone, "ls-files").splitlines() if not p.endswith("dvc.lock")]
+    problems += [f"{path}: differs between the two runs" for path in differing_files(a.clone, b.clone, tracked)]
+    outputs = sum(len(out_a.get(s, ())) for s in a.stages)
+    as_committed = [s for s in a.stages if s in a.committed and a.committed[s] == out_a.get(s)]
+    if problems:
+        print(f"reprocheck: NOT deterministic: {len(problems)} difference(s) between the two runs of "
+              f"{len(a.stages)} stage(s):")
+        print("\n".join("  " + line for line in problems))
+        print(f"reprocheck: the clones are kept in {os.path.relpath(base.parent, root)}")
+        return 1
+    print(f"reprocheck --twice: the two runs agree: {len(a.stages)} stage(s), {outputs} output hash(es) and every "
+          f"git-tracked file identical (CPU: {cpu}); {len(as_committed)} of the {len(a.stages)} stage(s) also "
+          f"match commit {rev[:12]}'s lock files (the committed results are those of the machine kind that made them)")
+    if not args.keep:
+        for clone in clones:
+            shutil.rmtree(clone)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("targets", nargs="+", metavar="STAGE",
+                    help="the stages to reproduce, as the runner takes them ('evaluate@day2night-*-0', quoted); "
+                         "what they depend on runs too")
+    ap.add_argument("-j", "--jobs", type=int, default=max(1, os.cpu_count() or 1),
+                    help="stages at once (with --twice: in both clones together)")
+    ap.add_argument("--dir", type=Path, default=None,
+                    help=f"where to clone (default {CLONE_DIR}/<commit> in this repository; it must not exist; "
+                         f"--twice adds -a and -b)")
+    ap.add_argument("--keep", action="store_true", help="keep the clone after a passing check")
+    ap.add_argument("--anyway", action="store_true",
+                    help="run even when the committed metrics were made in another precision than this machine uses")
+    ap.add_argument("--twice", action="store_true",
+                    help="run the stages in two fresh clones at once and compare them with each other, not with "
+                         "the commit: the check for a machine kind other than the one that made the results")
+    args = ap.parse_args(argv)
+
+    root = Path(_git(Path.cwd(), "rev-parse", "--show-toplevel").strip())
+    rev = _git(root, "rev-parse", "HEAD").strip()
+    clone = args.dir or root / CLONE_DIR / rev[:12]
+    dirty = [line for line in _git(root, "status", "--porcelain", "--untracked-files=no").splitlines()]
+    if dirty:
+        print(f"reprocheck: note: the working tree differs from HEAD in {len(dirty)} tracked file(s); "
+              f"the check is of the commit {rev[:12]}, not of them")
+    if args.twice:
+        return twice(root, rev, clone, args)
+    if clone.exists():
+        print(f"reprocheck: {clone} exists; remove it (a fresh clone is the point) or pass --dir", file=sys.stderr)
+        return 2
+    prep = prepare(root, rev, clone, args.targets)
+    if isinstance(prep, str):
+        print(f"reprocheck: {prep}", file=sys.stderr)
+        return 2
+    stages, committed = prep.stages, prep.committed
     cpu = f"{cpu_bf16()}; {simd()}"
     mismatch = precision_mismatch(root, rev, clone, [p for s in stages for p, _ in committed.get(s, ())])
     if mismatch and not args.anyway:
         print(f"reprocheck: {len(mismatch)} committed metrics file(s) of these stages were made in another precision "
               f"than this machine (CPU: {cpu}) uses, so they cannot be reproduced here; run the check on the "
-              f"machine kind that made them (README, 'The committed results'), or pass --anyway to run it regardless:\n"
+              f"machine kind that made them (README, 'The committed results'), or pass --twice to check that two "
+              f"fresh runs here agree, or --anyway to run it regardless:\n"
               + "\n".join("  " + line for line in mismatch[:5]) + ("\n  ..." if len(mismatch) > 5 else ""),
               file=sys.stderr)
         shutil.rmtree(clone)
         return 2
     print(f"reprocheck: commit {rev[:12]}, {len(stages)} stage(s) to reproduce in {os.path.relpath(clone, root)} "
-          f"(CPU: {cpu}); deleted their {removed} git-tracked output file(s) there first")
+          f"(CPU: {cpu}); deleted their {prep.removed} git-tracked output file(s) there first")
 
-    # The caller's settings stay out: DVC's and MLflow's (the clone's own cache and store: a check adds
-    # no runs to the user's), this project's, and Python's import path (the clone's code runs).
-    env = {k: v for k, v in os.environ.items()
-           if not k.startswith(ENV_DROPPED_PREFIXES) and k not in ENV_DROPPED}
-    env["PATH"] = os.path.dirname(sys.executable) + os.pathsep + os.environ.get("PATH", "")
-    rc = subprocess.run([sys.executable, "-m", "dualcross.runner", "-j", str(max(1, args.jobs)), *args.targets],
-                        cwd=clone, env=env).returncode
+    cmd, env = runner_command(args.jobs, args.targets)
+    rc = subprocess.run(cmd, cwd=clone, env=env).returncode
     if rc != 0:
         print(f"reprocheck: the run in the clone failed (exit {rc}); the clone is kept in "
               f"{os.path.relpath(clone, root)}", file=sys.stderr)
         return rc
 
-    fresh = {lock: lock_outputs(clone, [lock]) for lock in set(pipeline.lock.values())}
-    problems = compare(committed, of_stages(fresh, pipeline.lock, stages), stages)
-    stale = sorted(stale_stages(clone, pipeline_graph(clone)) & chain)
-    problems += [f"{stage}: dvc status says it is not up to date in the clone" for stage in stale]
+    fresh, problems_stale = fresh_problems(prep)
+    problems = compare(committed, fresh, stages) + problems_stale
     # The lock files are compared by hash above: DVC may rewrite an identical entry in another order.
     changed = [entry[3:] for entry in _git(clone, "status", "--porcelain", "-z", "--untracked-files=no").split("\0")
                if entry and not entry[3:].endswith("dvc.lock")]

@@ -119,3 +119,44 @@ def test_results_made_in_another_precision_stop_the_check_before_it_runs(tiny_dv
                            str(tmp_path / "clone"), "evaluate"], cwd=repo, env=env, capture_output=True, text=True,
                           timeout=300)
     assert "1 stage(s) to reproduce" in done.stdout and "made in fp16" not in done.stderr   # it goes on to run
+
+
+def test_twice_compares_two_fresh_runs_with_each_other(tiny_dvc_repo, tmp_path):
+    """--twice needs no committed results of this machine kind: two clones run at once and must agree
+    to the bit; a stage whose bytes depend on chance is named, and the clones are kept for a look."""
+    repo, env = tiny_dvc_repo.path, tiny_dvc_repo.env
+    (repo / "dvc.yaml").write_text(PIPELINE)
+    (repo / "src.txt").write_text("src:")
+    subprocess.run([sys.executable, "-m", "dvc", "repro", "-q", "same"], cwd=repo, env=env, check=True,
+                   capture_output=True)
+    subprocess.run(["git", "add", "-A"], cwd=repo, env=env, check=True)
+    subprocess.run(["git", "commit", "-q", "-m", "results"], cwd=repo, env=env, check=True)
+
+    def twice(name: str, *targets: str) -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, "-m", "dualcross.reprocheck", "-j", "2", "--twice", "--dir",
+                               str(tmp_path / name), *targets], cwd=repo, env=env, capture_output=True, text=True,
+                              timeout=300)
+
+    done = twice("same", "same")
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "the two runs agree: 1 stage(s), 2 output hash(es)" in done.stdout
+    assert "1 of the 1 stage(s) also match commit" in done.stdout
+    assert not (tmp_path / "same-a").exists() and not (tmp_path / "same-b").exists()
+
+    done = twice("chance", "chance")          # `chance` was never committed: nothing to compare it with but itself
+    assert done.returncode == 1, done.stdout + done.stderr
+    assert "NOT deterministic: 1 difference(s) between the two runs of 2 stage(s)" in done.stdout
+    assert "  chance: chance.txt: run a " in done.stdout
+    assert (tmp_path / "chance-a" / "dvc.yaml").is_file() and (tmp_path / "chance-b" / "reprocheck-run.log").is_file()
+
+
+def test_differing_files_counts_a_file_missing_from_both_trees(tmp_path):
+    from dualcross.reprocheck import differing_files
+    for side, text in (("a", "1"), ("b", "1")):
+        (tmp_path / side).mkdir()
+        (tmp_path / side / "same.txt").write_text(text)
+    (tmp_path / "a" / "other.txt").write_text("x")
+    (tmp_path / "b" / "other.txt").write_text("y")
+    (tmp_path / "a" / "only-a.txt").write_text("x")
+    assert differing_files(tmp_path / "a", tmp_path / "b", ["same.txt", "other.txt", "only-a.txt", "gone.txt"]) == \
+        ["gone.txt", "only-a.txt", "other.txt"]
