@@ -60,11 +60,18 @@ def assert_same_state(a: dict, b: dict) -> None:
     assert not different, f"{len(different)} tensors differ, e.g. {different[:3]}"
 
 
-def test_killed_and_restarted_run_ends_as_the_uninterrupted_one(smoke_world, smoke_teacher, tmp_path):
+def test_killed_and_restarted_run_ends_as_the_uninterrupted_one(smoke_world, smoke_teacher, tmp_path, monkeypatch):
     params = smoke(smoke_world, phase_steps=[2, 2], checkpoint_every=2, log_every=1)
     whole = dualcross_setup(smoke_world, smoke_teacher, tmp_path / "whole", params)
     whole_log = Recorder()
     train(whole, whole_log)
+    # Interning the optimizer's keys (the resume fix below) changes nothing in a run that never
+    # stopped: it writes the bytes it wrote before the fix, so committed checkpoint hashes still hold.
+    with monkeypatch.context() as patch:
+        patch.setattr("dualcross.train.checkpoint.interned_keys", lambda value: value)
+        unfixed = dualcross_setup(smoke_world, smoke_teacher, tmp_path / "unfixed", params)
+        train(unfixed, Recorder())
+    assert unfixed.checkpoint.read_bytes() == whole.checkpoint.read_bytes()
 
     first = dualcross_setup(smoke_world, smoke_teacher, tmp_path / "killed", params)
     first_log = Recorder()
@@ -77,6 +84,8 @@ def test_killed_and_restarted_run_ends_as_the_uninterrupted_one(smoke_world, smo
 
     assert_same_state(state_of(whole), state_of(again))
     assert first_log.rows + again_log.rows == whole_log.rows
+    # The file too, not only its tensors: a DVC output hash is of the bytes.
+    assert whole.checkpoint.read_bytes() == again.checkpoint.read_bytes()
     assert target_val_iou(smoke_world, whole, params) == target_val_iou(smoke_world, again, params)
 
 

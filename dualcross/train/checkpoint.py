@@ -14,6 +14,7 @@ import hashlib
 import json
 import os
 import random
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -41,6 +42,25 @@ def set_rng_states(states: dict[str, Any]) -> None:
     random.setstate((version, tuple(internal), gauss))
 
 
+def interned_keys(value: Any) -> Any:
+    """``value`` with every string key of its dicts (and of the dicts in its lists) interned; the
+    other values are the same objects.
+
+    A checkpoint's bytes are an output hash, so a run stopped and resumed has to write the bytes an
+    uninterrupted run writes. pickle writes a string once and refers back to it wherever the same
+    object occurs again. In an uninterrupted run the optimizer state's keys (``"step"``,
+    ``"exp_avg"``, ``"lr"``, ...) are the interned literals of torch's code, the same objects as the
+    checkpoint's own ``"step"`` and the params' ``"lr"``; after a resume they are the strings
+    unpickled from the checkpoint, other objects, so pickle wrote them again (a few hundred bytes
+    more). Interning gives them back the literals' identity; in an uninterrupted run it changes no
+    object, so its bytes stay what they were."""
+    if isinstance(value, dict):
+        return {sys.intern(k) if type(k) is str else k: interned_keys(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [interned_keys(v) for v in value]
+    return value
+
+
 def save_checkpoint(path: Path, model: nn.Module, optimizer: torch.optim.Optimizer, step: int,
                     params: dict, fingerprint: str, extra: dict | None = None) -> None:
     """Write the checkpoint atomically (module docstring). ``params`` is the resolved params as
@@ -48,7 +68,7 @@ def save_checkpoint(path: Path, model: nn.Module, optimizer: torch.optim.Optimiz
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     state = {"format": FORMAT, "step": step, "model": model.state_dict(),
-             "optimizer": optimizer.state_dict(), "rng": rng_states(), "params": params,
+             "optimizer": interned_keys(optimizer.state_dict()), "rng": rng_states(), "params": params,
              "fingerprint": fingerprint, "extra": extra or {}}
     tmp = path.with_name(path.name + ".tmp")
     torch.save(state, tmp)
