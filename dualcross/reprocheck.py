@@ -80,16 +80,14 @@ def compare(committed: dict[str, tuple], fresh: dict[str, tuple], stages: list[s
             names: tuple[str, str] = ("committed", "fresh")) -> list[str]:
     """One line per stage of ``stages`` whose outputs in ``fresh`` differ from ``committed``
     (a missing entry on either side is a difference too). ``names`` label the two sides: the
-    defaults, or the two runs of ``--twice`` (``("run a", "run b")``)."""
+    commit and the fresh run, or the two runs of ``--twice`` (``("run a", "run b")``)."""
+    absent = {"committed": "not in the commit's lock files (the results were committed without it)",
+              "fresh": "the fresh run wrote no lock entry"}
     lines = []
     for stage in stages:
-        if stage not in committed:
-            lines.append(f"{stage}: not in the commit's lock files (the results were committed without it)"
-                         if names[0] == "committed" else f"{stage}: {names[0]} wrote no lock entry")
-            continue
-        if stage not in fresh:
-            lines.append(f"{stage}: the {names[1]} run wrote no lock entry" if names[1] == "fresh"
-                         else f"{stage}: {names[1]} wrote no lock entry")
+        gone = [name for name, side in zip(names, (committed, fresh)) if stage not in side]
+        if gone:
+            lines.append(f"{stage}: {absent.get(gone[0], f'{gone[0]} wrote no lock entry')}")
             continue
         old, new = dict(committed[stage]), dict(fresh[stage])
         for path in sorted(set(old) | set(new)):
