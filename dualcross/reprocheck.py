@@ -34,6 +34,7 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -87,7 +88,8 @@ def compare(committed: dict[str, tuple], fresh: dict[str, tuple], stages: list[s
     for stage in stages:
         gone = [name for name, side in zip(names, (committed, fresh)) if stage not in side]
         if gone:
-            lines.append(f"{stage}: {absent.get(gone[0], f'{gone[0]} wrote no lock entry')}")
+            lines.append(f"{stage}: " + (absent[gone[0]] if gone[0] in absent
+                                         else f"{' and '.join(gone)} wrote no lock entry"))
             continue
         old, new = dict(committed[stage]), dict(fresh[stage])
         for path in sorted(set(old) | set(new)):
@@ -225,6 +227,8 @@ def twice(root: Path, rev: str, base: Path, args) -> int:
         prep = prepare(root, rev, clone, args.targets)
         if isinstance(prep, str):
             print(f"reprocheck: {prep}", file=sys.stderr)
+            for made in clones:             # nothing ran: leave no clone to stop the next check
+                shutil.rmtree(made, ignore_errors=True)
             return 2
         preps.append(prep)
     a, b = preps
@@ -239,8 +243,11 @@ def twice(root: Path, rev: str, base: Path, args) -> int:
         second = subprocess.Popen(cmd, cwd=b.clone, env=env, stdout=out, stderr=subprocess.STDOUT)
         try:
             rc_a = subprocess.run(cmd, cwd=a.clone, env=env).returncode
-        finally:
-            rc_b = second.wait()
+        except BaseException:               # stopped (Ctrl-C) or failed: the second runner stops too
+            second.send_signal(signal.SIGINT)
+            second.wait()
+            raise
+        rc_b = second.wait()
     failed = [f"{p.clone.name} (exit {rc})" for p, rc in ((a, rc_a), (b, rc_b)) if rc != 0]
     if failed:
         print(f"reprocheck: the run failed in {', '.join(failed)}; the clones are kept in "

@@ -34,6 +34,7 @@ def test_compare_names_each_output_that_differs_and_missing_entries():
                      "c: not in the commit's lock files (the results were committed without it)"]
     assert compare(committed, {"a": (("x.txt", "5"), ("y.txt", "2"))}, ["a", "b"], names=("run a", "run b")) == \
         ["a: x.txt: run a 1, run b 5", "b: run b wrote no lock entry"]
+    assert compare({}, {}, ["c"], names=("run a", "run b")) == ["c: run a and run b wrote no lock entry"]
 
 
 def test_a_deterministic_chain_reproduces_and_a_chance_output_is_named(tiny_dvc_repo, tmp_path):

@@ -52,8 +52,9 @@ def interned_keys(value: Any) -> Any:
     ``"exp_avg"``, ``"lr"``, ...) are the interned literals of torch's code, the same objects as the
     checkpoint's own ``"step"`` and the params' ``"lr"``; after a resume they are the strings
     unpickled from the checkpoint, other objects, so pickle wrote them again (a few hundred bytes
-    more). Interning gives them back the literals' identity; in an uninterrupted run it changes no
-    object, so its bytes stay what they were."""
+    more). Interning gives them back the literals' identity; in an uninterrupted run every key is
+    a literal already, so no string changes and the bytes stay what they were (the dicts and lists
+    are rebuilt, but none of them occurs twice in a checkpoint, so pickle's references are the same)."""
     if isinstance(value, dict):
         return {sys.intern(k) if type(k) is str else k: interned_keys(v) for k, v in value.items()}
     if isinstance(value, list):
