@@ -32,11 +32,13 @@ two agree to the bit, and prints, for information, how many of the stages also m
 from __future__ import annotations
 
 import argparse
+import hashlib
 import os
 import shutil
 import signal
 import subprocess
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 from dualcross.runner import LOCK_GLOBS, lock_entries_of, lock_outputs, pipeline_graph, stale_stages, with_upstream
@@ -102,7 +104,6 @@ def differing_files(a: Path, b: Path, paths: list[str]) -> list[str]:
     """The files among ``paths`` (relative) whose bytes differ between the trees ``a`` and ``b``, or
     that are missing from either (a tracked output neither run wrote back counts too)."""
     def digest(path: Path) -> str | None:
-        import hashlib
         return hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file() else None
     return [path for path in sorted(paths) if (d := digest(a / path)) is None or d != digest(b / path)]
 
@@ -151,12 +152,15 @@ def precision_mismatch(root: Path, rev: str, clone: Path, paths: list[str]) -> l
     return [f"{path}: made in {p}, this machine runs {here}" for path, p in sorted(made.items()) if p and p != here]
 
 
+@dataclass
 class Prepared:
     """A fresh clone made ready by :func:`prepare`: its stages, their committed outputs."""
-
-    def __init__(self, clone: Path, pipeline, stages: list[str], chain: set[str], committed: dict, removed: int):
-        self.clone, self.pipeline, self.stages, self.chain = clone, pipeline, stages, chain
-        self.committed, self.removed = committed, removed
+    clone: Path
+    pipeline: object              # dualcross.runner.Pipeline of the clone
+    stages: list[str]
+    chain: set[str]
+    committed: dict
+    removed: int                  # git-tracked output files deleted in the clone
 
 
 def prepare(root: Path, rev: str, clone: Path, targets: list[str]) -> Prepared | str:
@@ -213,15 +217,19 @@ def fresh_problems(prep: Prepared) -> tuple[dict[str, tuple], list[str]]:
             [f"{stage}: dvc status says it is not up to date in {prep.clone.name}" for stage in stale])
 
 
+def clone_exists(clone: Path) -> bool:
+    """True, and says so, when ``clone`` is there already: a check never reuses a clone."""
+    if clone.exists():
+        print(f"reprocheck: {clone} exists; remove it (a fresh clone is the point) or pass --dir", file=sys.stderr)
+    return clone.exists()
+
+
 def twice(root: Path, rev: str, base: Path, args) -> int:
     """``--twice``: two fresh clones run the same stages side by side and are compared with each
     other (module docstring)."""
     clones = [base.with_name(base.name + "-a"), base.with_name(base.name + "-b")]
-    for clone in clones:
-        if clone.exists():
-            print(f"reprocheck: {clone} exists; remove it (a fresh clone is the point) or pass --dir",
-                  file=sys.stderr)
-            return 2
+    if any(clone_exists(clone) for clone in clones):
+        return 2
     preps = []
     for clone in clones:
         prep = prepare(root, rev, clone, args.targets)
@@ -302,8 +310,7 @@ def main(argv: list[str] | None = None) -> int:
               f"the check is of the commit {rev[:12]}, not of them")
     if args.twice:
         return twice(root, rev, clone, args)
-    if clone.exists():
-        print(f"reprocheck: {clone} exists; remove it (a fresh clone is the point) or pass --dir", file=sys.stderr)
+    if clone_exists(clone):
         return 2
     prep = prepare(root, rev, clone, args.targets)
     if isinstance(prep, str):
