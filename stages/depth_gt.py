@@ -37,6 +37,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--nsweeps", type=int, default=None, help="aggregated LiDAR sweeps (default depth_gt.nsweeps)")
     ap.add_argument("--datasets", nargs="+", default=None, choices=("nuscenes", "lyft"),
                     help="only these datasets (default: every one a configured shift uses)")
+    ap.add_argument("--workers", type=int, default=2,
+                    help="processes computing the samples (the bytes written do not depend on it)")
     args = ap.parse_args(argv)
     params = load(args.params)
     depth = params.depth_gt
@@ -55,7 +57,8 @@ def main(argv: list[str] | None = None) -> int:
         if not scenes & {s.name for s in data.scenes()}:
             print(f"depth_gt: no configured shift uses {kind}; no cache for it")
             continue
-        summary[kind] = build_cache(data, scenes, Path(args.out) / kind, params.grid, params.labels, depth)
+        summary[kind] = build_cache(data, scenes, Path(args.out) / kind, params.grid, params.labels, depth,
+                                    workers=args.workers)
     Path(args.out, "summary.json").write_text(json.dumps(summary, indent=1))
     print(json.dumps(summary, indent=1))
     return 0

@@ -162,3 +162,24 @@ def test_the_stage_command_prints_the_named_error_without_a_traceback(smoke_worl
     assert "Traceback" not in done.stderr
     last = done.stderr.strip().splitlines()[-1]
     assert last.startswith("depth_gt: error: LiDAR file") and path.name in last and "empty" in last
+
+
+def test_one_cache_worker_writes_the_bytes_of_two(smoke_world, tmp_path):
+    """depth_gt computes the samples in forked workers and writes them in sample order: one worker
+    (no pool) writes every file of the cache as two do (the fixture's stage run)."""
+    assert depth_gt.main(["--params", str(smoke_world.params), "--world", str(smoke_world.world),
+                          "--splits", str(smoke_world.splits), "--out", str(tmp_path / "one"), "--workers", "1"]) == 0
+    files = sorted(p.relative_to(smoke_world.cache) for p in smoke_world.cache.rglob("*") if p.is_file())
+    assert files and files == sorted(p.relative_to(tmp_path / "one") for p in (tmp_path / "one").rglob("*")
+                                     if p.is_file())
+    assert [f for f in files if (tmp_path / "one" / f).read_bytes() != (smoke_world.cache / f).read_bytes()] == []
+
+
+def test_a_damaged_file_found_by_a_worker_is_named(smoke_world, world_copy, tmp_path):
+    """An error raised in a depth_gt worker reaches the stage with the file's name, as in one process."""
+    lidar = sorted((world_copy / "nuscenes").glob("samples/LIDAR_TOP/*.pcd.bin"))[-1]     # a late sample
+    lidar.write_bytes(b"")
+    for workers in ("1", "2"):
+        with pytest.raises(DataError, match=lidar.name):
+            depth_gt.main(["--params", str(smoke_world.params), "--world", str(world_copy),
+                           "--splits", str(smoke_world.splits), "--out", str(tmp_path / workers), "--workers", workers])

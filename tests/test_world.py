@@ -8,7 +8,8 @@ import pytest
 from dualcross.config import load
 from dualcross.geometry import transform_matrix
 from dualcross.world import generate as gen
-from dualcross.world.raycast import Boxes, cast
+from dualcross.world.raycast import PEDESTRIAN, VEHICLE, Boxes, cast
+from dualcross.world.scene import PEDESTRIAN_CATEGORY
 from dualcross.world.tables import TABLES, token
 
 
@@ -213,3 +214,58 @@ def test_more_sweeps_keep_the_images_the_shared_sweeps_and_the_cache(smoke_world
         return {p.relative_to(root): hashlib.sha256(p.read_bytes()).hexdigest()
                 for p in sorted(root.rglob("*")) if p.is_file()}
     assert digest(c) == digest(smoke_world.cache)
+
+
+def _tree_bytes(root):
+    return {p.relative_to(root).as_posix(): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def test_one_worker_writes_the_bytes_of_two(tmp_path, smoke_world):
+    """The maps are built (and their files written) in the worker pool, the scenes after them in a
+    second pool: one worker and two write the same world, to the byte."""
+    params = load(smoke_world.params)
+    gen.generate(params.world, tmp_path / "one", workers=1)
+    ours = _tree_bytes(tmp_path / "one")
+    theirs = {k: v for k, v in _tree_bytes(smoke_world.world).items() if k != "manifest.json"}
+    assert sorted(ours) == sorted(theirs)
+    assert [k for k in ours if ours[k] != theirs[k]] == []
+
+
+def _boxes_one_by_one(scene, t):
+    """The plain reference of ``Scene.boxes``: one ``Mover.pose`` call per mover."""
+    n = len(scene.movers)
+    centre, size = np.zeros((n, 3), np.float32), np.zeros((n, 3), np.float32)
+    yaw, kind = np.zeros(n, np.float32), np.zeros(n, np.int16)
+    for i, m in enumerate(scene.movers):
+        xy, heading = m.pose(t)
+        centre[i] = (xy[0], xy[1], m.size[2] / 2)
+        size[i] = m.size
+        yaw[i] = heading
+        kind[i] = PEDESTRIAN if m.category == PEDESTRIAN_CATEGORY else VEHICLE
+    return centre, size, yaw, kind
+
+
+def test_vectorised_poses_are_the_movers_own_to_the_bit(smoke_world):
+    """``Scene.poses`` / ``moving`` / ``boxes`` (all movers in one GEOS call) give exactly what
+    ``Mover.pose`` / ``moving`` give one mover at a time, before the start, on the way, at and
+    beyond the end of a path (where a mover stops)."""
+    params = load(smoke_world.params)
+    checked = 0
+    for job in gen.plan_jobs(params.world)[:4]:
+        scenery = gen._SCENERY.setdefault(job.location, gen.build_location(job.location, params.world))
+        scene, _ = gen.scene_of(job, params.world, scenery)
+        assert len(scene.movers) > 5
+        for t in (-0.2, 0.0, 0.05, 0.3, 1.234, 3.9, 400.0):
+            xy, yaw = scene.poses(t)
+            ref = [m.pose(t) for m in scene.movers]
+            np.testing.assert_array_equal(xy, np.array([r[0] for r in ref]))
+            np.testing.assert_array_equal(yaw, np.array([r[1] for r in ref]))
+            np.testing.assert_array_equal(scene.moving(t), [m.moving(t) for m in scene.movers])
+            boxes = scene.boxes(t)
+            for got, want in zip((boxes.centre, boxes.size, boxes.yaw, boxes.kind), _boxes_one_by_one(scene, t)):
+                assert got.dtype == want.dtype
+                np.testing.assert_array_equal(got, want)
+            checked += len(ref)
+        # at t = 400 s every mover has reached the end of its path and none is moving
+        assert not scene.moving(400.0).any()
+    assert checked > 100

@@ -20,11 +20,14 @@ Nothing in these files depends on the clock or on absolute paths.
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
+import multiprocessing as mp
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+import cv2
 import numpy as np
 from tqdm import tqdm
 
@@ -69,41 +72,90 @@ def file_sha256(path: Path) -> str:
     return digest.hexdigest()
 
 
+_BUILD: tuple | None = None     # (data, tokens, grid, labels, depth) of the running build_cache,
+                                # inherited by its forked workers
+
+
+def _one_thread_per_worker() -> None:
+    """Pool initializer: one BLAS and one OpenCV thread per worker process. The workers already
+    fill the cores; each one's own thread pools on top of them oversubscribe the machine, and
+    OpenBLAS's spinning threads then make two workers slower than one process. (Thread counts
+    split rows, not sums, in these libraries: the bytes do not change.)"""
+    global _THREAD_LIMITS
+    import threadpoolctl
+    cv2.setNumThreads(1)
+    _THREAD_LIMITS = threadpoolctl.threadpool_limits(limits=1)
+
+
+_THREAD_LIMITS = None       # held for the worker's lifetime
+
+
+def _sample_entry(i: int) -> tuple:
+    """Everything the cache keeps of sample ``i`` of the running build: per camera the projected
+    LiDAR (u, v, depth) and the decoded image, the packed BEV labels, which are valid, the record."""
+    data, tokens, grid, labels, depth = _BUILD
+    scene, tok = tokens[i]
+    for path in data.lidar_files(tok, depth.nsweeps):
+        check_lidar_file(path)
+    cams = data.cameras(tok)
+    pts = data.lidar_ego(tok, depth.nsweeps, depth.min_distance)
+    per_cam = project_to_cameras(pts, cams)
+    imgs = [resize_for_cache(read_image(data.path(cam.filename), cam.width, cam.height), depth.image_scale)
+            for cam in cams]
+    lab, ok = bev_labels(data, tok, grid, labels)
+    record = SampleRecord(tok, scene.name, scene.description, scene.location, [
+        {"channel": c.channel, "filename": c.filename, "intrinsic": c.intrinsic.tolist(),
+         "ego_T_cam": c.ego_T_cam.tolist(), "width": c.width, "height": c.height} for c in cams])
+    return per_cam, imgs, np.packbits(lab, axis=-1), ok, record
+
+
 def build_cache(data: DriveData, scene_names: set[str] | None, out: Path, grid: GridConfig,
-                labels: LabelConfig, depth: DepthGTConfig) -> dict:
+                labels: LabelConfig, depth: DepthGTConfig, workers: int = 2) -> dict:
     """Write the cache of the dataset's samples (of ``scene_names`` if given); returns a summary.
-    A missing, empty, cut or undecodable sensor file is a DataError naming it."""
+    A missing, empty, cut or undecodable sensor file is a DataError naming it.
+
+    The samples are computed by ``workers`` forked processes (each sample is a function of the
+    dataset alone) and written in sample order, so every count of workers writes the same bytes.
+    The calling process must not have run OpenCV's parallel code (a resize, a blur) before: OpenCV's
+    thread pool does not survive a fork, and the workers would deadlock."""
+    global _BUILD
     out.mkdir(parents=True, exist_ok=True)
     records, bits, valid, chunks, offsets = [], [], [], [], []
     images, image_index = [], []
     cursor, image_cursor = 0, 0
     scenes = [s for s in data.scenes() if scene_names is None or s.name in scene_names]
     tokens = [(s, t) for s in scenes for t in data.sample_tokens(s.token)]
-    for scene, tok in tqdm(tokens, desc=f"depth_gt: {data.kind}", unit="sample"):
-        for path in data.lidar_files(tok, depth.nsweeps):
-            check_lidar_file(path)
-        cams = data.cameras(tok)
-        pts = data.lidar_ego(tok, depth.nsweeps, depth.min_distance)
-        per_cam = project_to_cameras(pts, cams)
-        row = [cursor]
-        for uvd in per_cam:
-            chunks.append(uvd)
-            cursor += len(uvd)
-            row.append(cursor)
-        offsets.append(row)
-        cam_rows = []
-        for cam in cams:
-            img = resize_for_cache(read_image(data.path(cam.filename), cam.width, cam.height), depth.image_scale)
-            images.append(img.reshape(-1))
-            cam_rows.append((image_cursor, img.shape[0], img.shape[1]))
-            image_cursor += img.size
-        image_index.append(cam_rows)
-        lab, ok = bev_labels(data, tok, grid, labels)
-        bits.append(np.packbits(lab, axis=-1))
-        valid.append(ok)
-        records.append(SampleRecord(tok, scene.name, scene.description, scene.location, [
-            {"channel": c.channel, "filename": c.filename, "intrinsic": c.intrinsic.tolist(),
-             "ego_T_cam": c.ego_T_cam.tolist(), "width": c.width, "height": c.height} for c in cams]))
+    if data.has_map() and any(c != "vehicle" for c in labels.classes):
+        for location in sorted({s.location for s in scenes}):
+            data.map_api(location)              # loaded once here, shared by the forked workers
+    _BUILD = (data, tokens, grid, labels, depth)
+    try:
+        with contextlib.ExitStack() as stack:
+            if workers > 1 and len(tokens) > 1:
+                pool = stack.enter_context(mp.get_context("fork").Pool(min(workers, len(tokens)),
+                                                                        _one_thread_per_worker))
+                entries = pool.imap(_sample_entry, range(len(tokens)), chunksize=4)
+            else:
+                entries = map(_sample_entry, range(len(tokens)))
+            for per_cam, imgs, packed, ok, record in tqdm(entries, total=len(tokens),
+                                                          desc=f"depth_gt: {data.kind}", unit="sample"):
+                row = [cursor]
+                for uvd in per_cam:
+                    chunks.append(uvd)
+                    cursor += len(uvd)
+                    row.append(cursor)
+                offsets.append(row)
+                cam_rows = []
+                for img in imgs:
+                    images.append(img.reshape(-1))
+                    cam_rows.append((image_cursor, img.shape[0], img.shape[1]))
+                    image_cursor += img.size
+                image_index.append(cam_rows)
+                bits.append(packed)
+                valid.append(ok)
+                records.append(record)
+    finally:
+        _BUILD = None
     if not records:
         raise DataError(f"{data.kind}: no samples in the scenes the splits need")
     # float16 halves the cache: u, v keep 1/4 px up to 1024 px and depth 3 cm up to 64 m

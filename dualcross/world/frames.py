@@ -181,7 +181,7 @@ def render_scene(job: SceneJob, scene: Scene, scenery: Scenery, rig: Rig, sample
             boxes, dyn, n_static = frame_boxes(t)
             global_T_cam = _ego_T(scene, t) @ cam.ego_T_cam
             origin, dirs = camera_rays(cam_dirs[cam.channel], global_T_cam)
-            moving = np.array([m.moving(t) for m in scene.movers], bool)
+            moving = scene.moving(t)
             light = _lighting(job, scenery, dyn, scene, t, sun, moving)
             rgb, hits = render(origin, dirs, boxes, scenery.ground, scenery.network.style, light)
             img = finish(rgb, hits, cam.width, cam.height, cam.intrinsic, global_T_cam, light, rng)
@@ -211,12 +211,14 @@ def render_scene(job: SceneJob, scene: Scene, scenery: Scenery, rig: Rig, sample
 
 def _annotate(rec, ann_chain, job, scene, tables, t, sample_tok, lidar_counts, visible, seen):
     ego_xy, _ = scene.ego_pose(t)
+    poses, yaws = scene.poses(t)
+    movings = scene.moving(t)
     for i, m in enumerate(scene.movers):
-        xy, yaw = m.pose(t)
+        xy, yaw = poses[i], float(yaws[i])
         if np.linalg.norm(xy - ego_xy) > ANNOTATION_RANGE:
             continue
         tok = token(job.dataset, "ann", job.index, i, sample_tok)
-        moving = m.moving(t)
+        moving = bool(movings[i])
         ann = {"token": tok, "sample_token": sample_tok, "instance_token": token(job.dataset, "inst", job.index, i),
                "visibility_token": visibility_token(float(visible[i])) if seen[i] else "1",
                "attribute_tokens": [tables.attribute_of(m.category, moving, m.parked)],

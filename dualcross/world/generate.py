@@ -47,6 +47,20 @@ _NEAR_M = 40.0            # objects this close to the ego's mid-scene position c
 _SCENERY: dict[str, Scenery] = {}      # filled before the worker pool forks
 
 
+def _one_thread_per_worker() -> None:
+    """Pool initializer: one BLAS and one OpenCV thread per worker process. The workers already
+    fill the cores; each one's own thread pools on top of them oversubscribe the machine, and
+    OpenBLAS's spinning threads then make two workers slower than one process. (Thread counts
+    split rows, not sums, in these libraries: the bytes do not change.)"""
+    global _THREAD_LIMITS
+    import threadpoolctl
+    cv2.setNumThreads(1)
+    _THREAD_LIMITS = threadpoolctl.threadpool_limits(limits=1)
+
+
+_THREAD_LIMITS = None       # held for the worker's lifetime
+
+
 def _location_seed(seed: int, location: str) -> list[int]:
     return [seed, int(token("location", location)[:8], 16)]
 
@@ -166,6 +180,21 @@ def scene_of(job: SceneJob, cfg: WorldConfig, scenery: Scenery) -> tuple[Scene, 
     return build_scene(scenery.network, duration, rng, region=cfg.regions()[job.split]), rng
 
 
+def _map_job(args) -> tuple[str, Scenery]:
+    """Build one location's map and write its map files (nuScenes: the map expansion and the
+    semantic prior PNG; Lyft: the raster) into the dataset's root."""
+    location, dataset, cfg, root = args
+    scenery = build_location(location, cfg)
+    root = Path(root) / dataset
+    if dataset == "nuscenes":
+        geometry = map_geometry(scenery.network)
+        write_map_expansion(geometry, root)
+        write_map_png(geometry, root)
+    else:
+        _write_lyft_raster(scenery.network, root / LYFT_LOCATION_MAP)
+    return location, scenery
+
+
 def _run_job(args):
     job, cfg, root = args
     scenery = _SCENERY[job.location]
@@ -194,13 +223,21 @@ def generate(cfg: WorldConfig, out: Path, workers: int = 2, only: str | None = N
         if only not in DOMAIN_FILTERS:
             raise ValueError(f"only: expected one of {sorted(DOMAIN_FILTERS)}, got {only!r}")
         jobs = [j for j in jobs if DOMAIN_FILTERS[only](j)]
-    locations = sorted({j.location for j in jobs})
-    for loc in tqdm(locations, desc="world: maps", unit="map"):
-        _SCENERY[loc] = build_location(loc, cfg)
+    dataset_of = {j.location: j.dataset for j in jobs}
+    locations = sorted(dataset_of)
+    ctx = mp.get_context("fork")
+    # The maps are built and their files written in the pool too (each is a function of the
+    # world seed and its location alone), and only then the scene workers fork, so they share
+    # every map the parent holds. This process itself must not run OpenCV's parallel code before
+    # it forks: OpenCV's thread pool does not survive a fork, and the workers would deadlock.
+    with ctx.Pool(max(1, min(workers, len(locations))), _one_thread_per_worker) as pool:
+        tasks = [(loc, dataset_of[loc], cfg, str(out)) for loc in locations]
+        for loc, scenery in tqdm(pool.imap_unordered(_map_job, tasks), total=len(tasks),
+                                 desc="world: maps", unit="map"):
+            _SCENERY[loc] = scenery
     builders = {ds: TableBuilder(ds, "world") for ds in ("nuscenes", "lyft")}
     results = []
-    ctx = mp.get_context("fork")
-    with ctx.Pool(max(1, workers)) as pool:
+    with ctx.Pool(max(1, workers), _one_thread_per_worker) as pool:
         it = pool.imap(_run_job, [(j, cfg, str(out)) for j in jobs])
         for res in tqdm(it, total=len(jobs), desc="world: scenes", unit="scene"):
             results.append(res)
@@ -218,15 +255,7 @@ def generate(cfg: WorldConfig, out: Path, workers: int = 2, only: str | None = N
         for log in b.tables["log"]:
             logs_by_loc.setdefault(log["location"], []).append(log["token"])
         for loc, logs in logs_by_loc.items():
-            net = _SCENERY[loc].network
-            if ds == "nuscenes":
-                geometry = map_geometry(net)
-                write_map_expansion(geometry, root)
-                filename = map_png_name(loc)
-                write_map_png(geometry, root)
-            else:
-                filename = LYFT_LOCATION_MAP
-                _write_lyft_raster(net, root / filename)
+            filename = map_png_name(loc) if ds == "nuscenes" else LYFT_LOCATION_MAP   # written by _map_job
             b.tables["map"].append({"token": token(ds, "map", loc), "log_tokens": logs,
                                     "category": "semantic_prior", "filename": filename})
         b.write(root / (NUSCENES_VERSION if ds == "nuscenes" else "data"))

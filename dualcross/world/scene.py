@@ -7,8 +7,10 @@ Time is in seconds from the scene start.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
+import shapely
 from shapely.geometry import LineString, Point
 
 from dualcross.world.raycast import PEDESTRIAN, VEHICLE, Boxes
@@ -49,19 +51,49 @@ class Scene:
     def ego_pose(self, t: float) -> tuple[np.ndarray, float]:
         return self.ego.pose(t)
 
+    @cached_property
+    def _tracks(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The movers' paths (object array), path lengths, start positions and speeds."""
+        paths = np.empty(len(self.movers), object)
+        paths[:] = [m.path for m in self.movers]
+        return (paths, shapely.length(paths).astype(np.float64),
+                np.array([m.s0 for m in self.movers], np.float64),
+                np.array([m.speed for m in self.movers], np.float64))
+
+    def poses(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Every mover's (x, y) centre (n, 2) and heading (n,) at time t: the values of
+        ``Mover.pose`` to the bit, in one vectorised GEOS call per point instead of three Python
+        calls per mover (the same arithmetic, elementwise; the heading's arctan2 stays a scalar
+        call per mover, since numpy may take a SIMD path for arrays and a libm one for scalars)."""
+        paths, length, s0, speed = self._tracks
+        if not len(paths):
+            return np.zeros((0, 2)), np.zeros(0)
+        s = np.clip(s0 + speed * t, 0.0, length - 0.05)
+        p = shapely.line_interpolate_point(paths, s)
+        q = shapely.line_interpolate_point(paths, np.minimum(s + 0.5, length))
+        p0 = shapely.line_interpolate_point(paths, np.maximum(s - 0.5, 0.0))
+        xy = np.stack([shapely.get_x(p), shapely.get_y(p)], 1)
+        dy = shapely.get_y(q) - shapely.get_y(p0)
+        dx = shapely.get_x(q) - shapely.get_x(p0)
+        yaw = np.array([float(np.arctan2(float(a), float(b))) for a, b in zip(dy, dx)], np.float64)
+        return xy, yaw
+
+    def moving(self, t: float) -> np.ndarray:
+        """(n,) bool, ``Mover.moving`` of every mover."""
+        _, length, s0, speed = self._tracks
+        return (speed > 0) & (s0 + speed * t < length - 0.05)
+
     def boxes(self, t: float) -> Boxes:
         """The dynamic objects at time t (ident = index into ``movers``)."""
         n = len(self.movers)
+        xy, heading = self.poses(t)
+        size = np.asarray([m.size for m in self.movers], np.float32).reshape(n, 3)
         centre = np.zeros((n, 3), np.float32)
-        size = np.zeros((n, 3), np.float32)
-        yaw = np.zeros(n, np.float32)
-        kind = np.zeros(n, np.int16)
-        for i, m in enumerate(self.movers):
-            xy, heading = m.pose(t)
-            centre[i] = (xy[0], xy[1], m.size[2] / 2)
-            size[i] = m.size
-            yaw[i] = heading
-            kind[i] = PEDESTRIAN if m.category == PEDESTRIAN_CATEGORY else VEHICLE
+        centre[:, :2] = xy
+        centre[:, 2] = [m.size[2] / 2 for m in self.movers]
+        yaw = heading.astype(np.float32)
+        kind = np.array([PEDESTRIAN if m.category == PEDESTRIAN_CATEGORY else VEHICLE for m in self.movers],
+                        np.int16)
         rgb = np.asarray([m.rgb for m in self.movers], np.float32).reshape(n, 3)
         reflect = np.where(kind == VEHICLE, 0.45, 0.2).astype(np.float32)
         return Boxes(centre, size, yaw, kind, rgb, reflect, np.arange(n, dtype=np.int32))
