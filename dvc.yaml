@@ -70,6 +70,7 @@ stages:
       - stages/world.py
       - dualcross/config.py
       - dualcross/world
+      - dualcross/workers.py
       - dualcross/geometry.py
       - dualcross/data/sources.py
     outs:
@@ -95,6 +96,7 @@ stages:
       - stages/depth_gt.py
       - dualcross/config.py
       - dualcross/data/cache.py
+      - dualcross/workers.py
       - dualcross/data/images.py
       - dualcross/data/labels.py
       - dualcross/data/devkit.py
@@ -116,6 +118,7 @@ stages:
         - stages/depth_gt.py
         - dualcross/config.py
         - dualcross/data/cache.py
+        - dualcross/workers.py
         - dualcross/data/images.py
         - dualcross/data/labels.py
         - dualcross/data/devkit.py
@@ -136,6 +139,7 @@ stages:
         - stages/world.py
         - dualcross/config.py
         - dualcross/world
+        - dualcross/workers.py
         - dualcross/geometry.py
         - dualcross/data/sources.py
       outs:
@@ -152,6 +156,7 @@ stages:
         - stages/depth_gt.py
         - dualcross/config.py
         - dualcross/data/cache.py
+        - dualcross/workers.py
         - dualcross/data/images.py
         - dualcross/data/labels.py
         - dualcross/data/devkit.py

@@ -32,6 +32,7 @@ from dualcross.config import resolve
 from dualcross.world import generate as gen
 from dualcross.world.raycast import PEDESTRIAN, VEHICLE
 from dualcross.world.scene import PEDESTRIAN_CATEGORY
+from dualcross.workers import forked_pool
 
 
 def boxes_one_by_one(scene, t: float) -> np.ndarray:
@@ -62,18 +63,14 @@ def _serial_maps(tasks) -> None:
         gen._map_job(task)
 
 
-def _no_limit() -> None:
-    """The pool initializer before: nothing (each worker keeps the libraries' thread pools)."""
-
-
 def scenes_pool(cfg, jobs, n: int) -> None:
     step = max(1, len(jobs) // n)
     picked = jobs[::step][:n]
     times = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for name, init in (("own thread pools", _no_limit), ("one thread each", gen._one_thread_per_worker)):
+        for name, make_pool in (("own thread pools", mp.get_context("fork").Pool), ("one thread each", forked_pool)):
             t = time.perf_counter()
-            with mp.get_context("fork").Pool(2, init) as pool:
+            with make_pool(2) as pool:
                 list(pool.imap(gen._run_job, [(j, cfg, str(Path(tmp) / name)) for j in picked]))
             times[name] = time.perf_counter() - t
     a, b = times.values()

@@ -23,11 +23,9 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
-import multiprocessing as mp
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 from tqdm import tqdm
 
@@ -76,20 +74,6 @@ _BUILD: tuple | None = None     # (data, tokens, grid, labels, depth) of the run
                                 # inherited by its forked workers
 
 
-def _one_thread_per_worker() -> None:
-    """Pool initializer: one BLAS and one OpenCV thread per worker process. The workers already
-    fill the cores; each one's own thread pools on top of them oversubscribe the machine, and
-    OpenBLAS's spinning threads then make two workers slower than one process. (Thread counts
-    split rows, not sums, in these libraries: the bytes do not change.)"""
-    global _THREAD_LIMITS
-    import threadpoolctl
-    cv2.setNumThreads(1)
-    _THREAD_LIMITS = threadpoolctl.threadpool_limits(limits=1)
-
-
-_THREAD_LIMITS = None       # held for the worker's lifetime
-
-
 def _sample_entry(i: int) -> tuple:
     """Everything the cache keeps of sample ``i`` of the running build: per camera the projected
     LiDAR (u, v, depth) and the decoded image, the packed BEV labels, which are valid, the record."""
@@ -115,9 +99,8 @@ def build_cache(data: DriveData, scene_names: set[str] | None, out: Path, grid: 
     A missing, empty, cut or undecodable sensor file is a DataError naming it.
 
     The samples are computed by ``workers`` forked processes (each sample is a function of the
-    dataset alone) and written in sample order, so every count of workers writes the same bytes.
-    The calling process must not have run OpenCV's parallel code (a resize, a blur) before: OpenCV's
-    thread pool does not survive a fork, and the workers would deadlock."""
+    dataset alone) and written in sample order, so every count of workers writes the same bytes
+    (dualcross.workers.forked_pool: what the calling process must not have run before)."""
     global _BUILD
     out.mkdir(parents=True, exist_ok=True)
     records, bits, valid, chunks, offsets = [], [], [], [], []
@@ -132,8 +115,8 @@ def build_cache(data: DriveData, scene_names: set[str] | None, out: Path, grid: 
     try:
         with contextlib.ExitStack() as stack:
             if workers > 1 and len(tokens) > 1:
-                pool = stack.enter_context(mp.get_context("fork").Pool(min(workers, len(tokens)),
-                                                                        _one_thread_per_worker))
+                from dualcross.workers import forked_pool   # the depth_gt stage's, not training's
+                pool = stack.enter_context(forked_pool(min(workers, len(tokens))))
                 entries = pool.imap(_sample_entry, range(len(tokens)), chunksize=4)
             else:
                 entries = map(_sample_entry, range(len(tokens)))

@@ -18,7 +18,6 @@ Nothing here depends on the clock or the machine: the same config writes the sam
 from __future__ import annotations
 
 import json
-import multiprocessing as mp
 from dataclasses import asdict
 from pathlib import Path
 
@@ -29,6 +28,7 @@ from shapely.geometry import box as shapely_box
 from tqdm import tqdm
 
 from dualcross.config import WorldConfig
+from dualcross.workers import forked_pool
 from dualcross.world.frames import SceneJob, render_scene
 from dualcross.world.map_format import (LaneRecord, MapGeometry, RoadSegmentRecord, map_png_name,
                                         write_map_expansion, write_map_png)
@@ -45,20 +45,6 @@ LYFT_LOCATION_MAP = "maps/map_raster_palo_alto.png"
 _NEAR_M = 40.0            # objects this close to the ego's mid-scene position count for the description
 
 _SCENERY: dict[str, Scenery] = {}      # filled before the worker pool forks
-
-
-def _one_thread_per_worker() -> None:
-    """Pool initializer: one BLAS and one OpenCV thread per worker process. The workers already
-    fill the cores; each one's own thread pools on top of them oversubscribe the machine, and
-    OpenBLAS's spinning threads then make two workers slower than one process. (Thread counts
-    split rows, not sums, in these libraries: the bytes do not change.)"""
-    global _THREAD_LIMITS
-    import threadpoolctl
-    cv2.setNumThreads(1)
-    _THREAD_LIMITS = threadpoolctl.threadpool_limits(limits=1)
-
-
-_THREAD_LIMITS = None       # held for the worker's lifetime
 
 
 def _location_seed(seed: int, location: str) -> list[int]:
@@ -225,19 +211,17 @@ def generate(cfg: WorldConfig, out: Path, workers: int = 2, only: str | None = N
         jobs = [j for j in jobs if DOMAIN_FILTERS[only](j)]
     dataset_of = {j.location: j.dataset for j in jobs}
     locations = sorted(dataset_of)
-    ctx = mp.get_context("fork")
     # The maps are built and their files written in the pool too (each is a function of the
     # world seed and its location alone), and only then the scene workers fork, so they share
-    # every map the parent holds. This process itself must not run OpenCV's parallel code before
-    # it forks: OpenCV's thread pool does not survive a fork, and the workers would deadlock.
-    with ctx.Pool(max(1, min(workers, len(locations))), _one_thread_per_worker) as pool:
+    # every map the parent holds (forked_pool: what the parent must not have run before).
+    with forked_pool(max(1, min(workers, len(locations)))) as pool:
         tasks = [(loc, dataset_of[loc], cfg, str(out)) for loc in locations]
         for loc, scenery in tqdm(pool.imap_unordered(_map_job, tasks), total=len(tasks),
                                  desc="world: maps", unit="map"):
             _SCENERY[loc] = scenery
     builders = {ds: TableBuilder(ds, "world") for ds in ("nuscenes", "lyft")}
     results = []
-    with ctx.Pool(max(1, workers), _one_thread_per_worker) as pool:
+    with forked_pool(max(1, workers)) as pool:
         it = pool.imap(_run_job, [(j, cfg, str(out)) for j in jobs])
         for res in tqdm(it, total=len(jobs), desc="world: scenes", unit="scene"):
             results.append(res)
