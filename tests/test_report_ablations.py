@@ -70,18 +70,42 @@ def test_a_difference_in_the_tables_reads_as_in_the_claims():
     assert row[7].text == f"{_fmt(comp)}, n = 3" == "-0.0 ± 1.6, n = 3"
 
 
-def test_claim_c2_holds_without_a_gain_and_fails_with_one():
+def test_claim_c2_is_inconclusive_without_a_clear_difference_and_holds_only_when_l_dp_is_clearly_worse():
+    # C2 claims no gain: an interval that contains 0 is no evidence either way (inconclusive, as
+    # every other comparison), one wholly below 0 supports it, one wholly above 0 refutes it.
+    from dualcross.report.claims import UNSURE
     methods = ["lss", "lss_dp"]
-    same = {(s, m): [10.0, 11.0, 12.0] if m == "lss" else [10.4, 10.9, 12.1]
-            for s in ("day2night", "boston2singapore", "dry2rain", "nuscenes2lyft") for m in methods}
+    shifts = ("day2night", "boston2singapore", "dry2rain", "nuscenes2lyft")
+    same = {(s, m): [10.0, 11.0, 12.0] if m == "lss" else [10.4, 10.9, 12.1] for s in shifts for m in methods}
     c2 = next(c for c in evaluate_claims(Lookup(records(same)), context(methods)) if c["id"] == "C2")
+    assert c2["verdict"] == UNSURE and all(c["verdict"] == UNSURE for c in c2["comparisons"])
+    worse = {(s, m): [10.0, 11.0, 12.0] if m == "lss" else [8.0, 9.1, 9.9] for s in shifts for m in methods}
+    c2 = next(c for c in evaluate_claims(Lookup(records(worse)), context(methods)) if c["id"] == "C2")
     assert c2["verdict"] == HOLDS and all(c["verdict"] == HOLDS for c in c2["comparisons"])
-    gain = dict(same)
+    gain = dict(worse)
     gain[("dry2rain", "lss_dp")] = [13.0, 14.1, 14.9]                  # +3 on every seed
     c2 = next(c for c in evaluate_claims(Lookup(records(gain)), context(methods)) if c["id"] == "C2")
     assert c2["verdict"] == FAILS
+    assert [c["verdict"] for c in c2["comparisons"]] == [HOLDS, HOLDS, FAILS, HOLDS]
     c2 = next(c for c in evaluate_claims(Lookup(records({})), context(methods)) if c["id"] == "C2")
     assert c2["verdict"] == NOT_RUN
+
+
+def test_a_comparison_over_fewer_seeds_than_params_list_says_so_and_c9_notes_what_it_left_out():
+    from dualcross.report.claims import render_claims
+    methods = ["vanilla_da", "bn_adapt"]
+    values = {("day2night", "vanilla_da"): [12.0, 13.0, 14.5], ("day2night", "bn_adapt"): [10.0, 11.5, 12.0]}
+    rs = records(values)
+    rs = [r for r in rs if not (r["method"] == "bn_adapt" and r.get("seed") == 2)]   # seed 2 of one side missing
+    claims = evaluate_claims(Lookup(rs), context(methods))
+    c9 = next(c for c in claims if c["id"] == "C9")
+    first = next(c for c in c9["comparisons"] if c["shift"] == "day2night" and c["class"] == "vehicle")
+    assert first["n"] == 2 and first["seeds_not_run"] == [2]
+    text = render_claims(claims, context(methods))
+    assert "day2night vehicle: vanilla_da − bn_adapt | +1.8 ± 3.2 (n = 2: seed 2 not run)" in text
+    assert "left out of the verdict" in (c9["note"] or "")
+    complete = evaluate_claims(Lookup(records(values)), context(methods))
+    assert all("seeds_not_run" not in c for c in next(c for c in complete if c["id"] == "C9")["comparisons"])
 
 
 def test_claim_c8_compares_progressive_with_vanilla_da_on_the_mixed_shift():
@@ -224,3 +248,50 @@ def test_each_claim_says_how_many_of_its_comparisons_would_leave_0_by_chance():
             "If no method differed, each would leave 0 with probability 5%, so about 0.15 of them would come out holds or does not hold by chance alone.") in text
     c8 = next(c for c in claims if c["id"] == "C8")                   # not run: no line
     assert c8["tests"] == 0 and "Multiplicity" not in text.split("## C8")[1].split("## C9")[0]
+
+
+def test_intervals_are_computed_from_unrounded_values_and_only_results_json_rounds_them():
+    # Three seeds at 12.2549 %: rounding each to 0.01 first gave 12.25, which tables.md printed as
+    # 12.2; the mean of the evaluations' own numbers prints as 12.3.
+    from dualcross.report.results import collect, format_mean, stored
+    import json
+    from pathlib import Path
+    import tempfile
+    with tempfile.TemporaryDirectory() as folder:
+        files = []
+        for seed in SEEDS:
+            f = Path(folder) / f"day2night-lss-{seed}.json"
+            f.write_text(json.dumps({"shift": "day2night", "method": "lss", "seed": seed, "profile": "default",
+                                     "dataset": "synthetic", "target_val": {"iou": {"vehicle": 0.122549}}}))
+            files.append(f)
+        per_seed = collect(files)
+        assert [r["value"] for r in per_seed] == pytest.approx([12.2549] * 3, abs=1e-9)
+        agg = aggregate(per_seed)[0]
+        assert format_mean(agg) == "12.3 ± 0.0"
+        assert format_mean(aggregate(stored(per_seed))[0]) == "12.2 ± 0.0"   # what rounding first gave
+        assert [r["value"] for r in stored(per_seed)] == [12.25] * 3       # results.json keeps 2 digits
+        assert stored([agg]) == [agg]                                     # aggregates as computed
+
+        files[1].write_text(json.dumps({"shift": "day2night", "method": "lss", "seed": 1, "profile": "default",
+                                        "dataset": "synthetic", "target_val": {"iou": {"vehicle": float("nan")}}}))
+        with pytest.raises(ValueError, match=r"day2night-lss-1\.json: target_val\.iou\.vehicle is nan"):
+            collect(files)
+
+
+def test_the_iou_chart_draws_no_error_bar_for_a_single_seed(tmp_path, monkeypatch):
+    from matplotlib.axes import Axes
+    from dualcross.report.figures import iou_figure
+    seen = []
+    real = Axes.bar
+
+    def bar(self, *args, yerr=None, **kwargs):
+        seen.append(list(yerr))
+        return real(self, *args, yerr=yerr, **kwargs)
+    monkeypatch.setattr(Axes, "bar", bar)
+    one = [{"table": None, "shift": "day2night", "method": "lss", "class": "vehicle", "split": "target_val",
+            "metric": "iou", "value": 11.0, "seed": 0, "profile": "default", "dataset": "synthetic"}]
+    three = records({("day2night", "lss"): [10.0, 11.0, 12.0]})
+    iou_figure("day2night", one + aggregate(one), context(["lss"]), tmp_path)
+    iou_figure("day2night", three, context(["lss"]), tmp_path)
+    import math
+    assert math.isnan(seen[0][0]) and seen[1][0] == pytest.approx(2.484, abs=1e-3)

@@ -10,14 +10,19 @@ freedom). Its verdict:
 * **inconclusive**: the interval contains 0 (or there is one seed, so no interval).
 
 A claim made of several comparisons holds when all of them hold, does not hold when any of them
-does not, and is inconclusive otherwise. A difference between two shifts' gains (claim C4) uses
+does not, and is inconclusive otherwise. A claim of no effect (C2: L_dp alone does not help) is
+the mirror image: a comparison holds when the whole interval of the gain is below 0, does not hold
+when it is above 0, and an interval that contains 0 is inconclusive there too (no detectable gain
+at n seeds is not evidence of none). A comparison over fewer seeds than params list (a seed of one
+side not run) says so beside its difference. A difference between two shifts' gains (claim C4) uses
 Welch's interval for the difference of two independent means. A claim whose runs are not in the
 pipeline says "not run" and what it needs. Nothing here is tuned: the verdicts are what the runs
 give.
 
 Each claim also records how many of its comparisons have an interval (``tests``) and how many of
 them would exclude 0 by chance if no method differed from another (``by_chance``: 5 % of them).
-C1 makes 70 comparisons, so about 3.5 of its intervals leave 0 by chance alone; a claim verdict
+C1 makes 70 comparisons when every baseline ran (50 without MonoLayout and OFT, which need
+``tables: baselines``), so about 3.5 (2.5) of its intervals leave 0 by chance alone; a claim verdict
 that rests on one or two comparisons out of many is weak evidence, and the report says so beside
 it rather than changing the rule (Bonferroni at n = 3 seeds would need a t quantile near 37).
 """
@@ -116,17 +121,18 @@ def evaluate_claims(lookup: Lookup, context: dict) -> list[dict]:
     c2 = []
     for shift in ("day2night", "boston2singapore", "dry2rain", "nuscenes2lyft"):
         comp = paired(lookup, shift, "vehicle", "lss_dp", "lss")
-        # the claim is "no gain": a comparison refutes it only when L_dp's gain is above 0
-        if comp["verdict"] != NOT_RUN:
-            comp = {**comp, "verdict": FAILS if comp["verdict"] == HOLDS else HOLDS}
-        c2.append(comp)
+        # the claim is "no gain": L_dp's gain above 0 refutes it, below 0 supports it, and an
+        # interval containing 0 stays inconclusive (module docstring)
+        mirror = {HOLDS: FAILS, FAILS: HOLDS}
+        c2.append({**comp, "verdict": mirror.get(comp["verdict"], comp["verdict"])})
     claims.append({"id": "C2", "statement": "Naive LiDAR depth supervision alone (LSS + L_dp, no DA, no teacher) "
                    "does not help: on no shift is it better than LSS (vehicle)",
                    "paper_table": "appendix table of naive LiDAR supervision under other shifts; Table 4, component "
                    "ablation, row 2", "comparisons": c2,
                    "verdict": combine([c["verdict"] for c in c2]),
-                   "note": "a comparison holds when the gain lss_dp − lss is not above 0 (its interval reaches 0 or "
-                           "below) and does not hold when the whole interval lies above 0"})
+                   "note": "a comparison holds when the whole interval of the gain lss_dp − lss lies below 0, does "
+                           "not hold when it lies above 0, and is inconclusive when it contains 0 (tables: "
+                           "ablation_modules for day→night, naive_lidar_supervision for the other shifts)"})
 
     steps = (("wide augmentation", "wide_aug", "lss"), ("adversarial DA", "vanilla_da", "wide_aug"),
              ("depth supervision", "depth_supv_da", "vanilla_da"), ("LiDAR teacher", "dualcross", "depth_supv_da"))
@@ -180,13 +186,21 @@ def evaluate_claims(lookup: Lookup, context: dict) -> list[dict]:
     c8 = [paired(lookup, "boston2singapore", cls, "progressive_da", "vanilla_da") for cls in classes_of("boston2singapore")]
     claims.append({"id": "C8", "statement": "Progressive DA beats vanilla DA under the mixed shift (Boston→Singapore)",
                    "paper_table": "Table 5: mixed domain gap, Boston→Singapore", "comparisons": c8,
-                   "verdict": combine([c["verdict"] for c in c8])})
+                   "verdict": combine([c["verdict"] for c in c8]), "note": "tables: mixed_domain"})
 
     c9 = [paired(lookup, shift, cls, "vanilla_da", "bn_adapt") for shift in MAIN_SHIFTS for cls in classes_of(shift)]
+    ran9 = [c for c in c9 if c["verdict"] != NOT_RUN]
     claims.append({"id": "C9", "statement": "(this pipeline's) The adversarial gain exceeds the BN-adaptation control: "
                    "Vanilla DA beats BN adaptation alone on every shift and class", "paper_table": None,
-                   "comparisons": c9, "verdict": combine([c["verdict"] for c in c9 if c["verdict"] != NOT_RUN])})
+                   "comparisons": c9, "verdict": combine([c["verdict"] for c in ran9]),
+                   "note": "comparisons not run (a shift or method left out of params) are left out of the verdict"
+                   if ran9 and len(ran9) < len(c9) else None})
+    seeds = list(context.get("seeds") or [])
     for claim in claims:
+        for comp in claim["comparisons"]:
+            for part in (comp.get("first"), comp.get("second"), comp):
+                if part and part.get("seeds") and seeds and len(part["seeds"]) < len(seeds):
+                    part["seeds_not_run"] = [s for s in seeds if s not in part["seeds"]]
         claim.setdefault("note", None)
         claim.setdefault("needs", None)
         claim.update(multiplicity(claim["comparisons"]))
@@ -220,6 +234,10 @@ def chance_line(claim: dict) -> str | None:
 def _fmt(c: dict) -> str:
     if c.get("mean") is None:
         return "not run"
+    if c.get("seeds_not_run"):
+        seeds = ", ".join(map(str, c["seeds_not_run"]))
+        spread = "no interval" if c.get("ci95") is None else f"± {c['ci95']:.1f}"
+        return f"{c['mean']:+.1f}{':' if c.get('ci95') is None else ''} {spread} (n = {c['n']}: seed {seeds} not run)"
     if c.get("ci95") is None:
         return f"{c['mean']:+.1f}, n = {c['n']}: no interval" if "n" in c else f"{c['mean']:+.1f}: no interval"
     return f"{c['mean']:+.1f} ± {c['ci95']:.1f}"

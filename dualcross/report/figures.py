@@ -202,7 +202,8 @@ def iou_figure(shift: str, records: list[dict], context: dict, out: Path) -> Sho
                     continue
                 xs.append(k - 0.42 + width * (i + 0.5))
                 ys.append(agg["value"])
-                errs.append(agg["ci95"] or 0.0)
+                # one seed: no interval, so no bar (a 0-length bar with caps reads as no spread)
+                errs.append(float("nan") if agg["ci95"] is None else agg["ci95"])
                 top = max(top, agg["value"] + (agg["ci95"] or 0.0))
                 if (method, cls) in paper:
                     v = paper[(method, cls)]

@@ -135,8 +135,35 @@ def method_label(method: str) -> str:
 # Records
 # --------------------------------------------------------------------------------------------
 
+# Digits a per-seed value keeps in results.json. The values are rounded only there: means,
+# intervals and paired differences are computed from the evaluation's unrounded numbers (rounding
+# each seed to 0.01 first moved some 1-decimal cells of tables.md by 0.1).
+STORED_DIGITS = {"iou": 2, "iou_near": 2, "iou_mid": 2, "iou_far": 2, "mAP": 2, "NDS": 2, "depth_cee": 4,
+                 "params_m": 3}
+
+
+def stored(records: list[dict]) -> list[dict]:
+    """The records as results.json keeps them: per-seed values rounded (:data:`STORED_DIGITS`;
+    TP errors 4 digits), aggregates as they are (mean and half-width already at 3 decimals)."""
+    out = []
+    for r in records:
+        digits = STORED_DIGITS.get(r["metric"], 4 if r["metric"] in DET_ERRORS else None)
+        if r.get("seed") is not None and digits is not None:
+            r = {**r, "value": round(r["value"], digits)}
+        out.append(r)
+    return out
+
+
+def _finite(value, what: str):
+    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
+        raise ValueError(f"{what} is {value!r}: expected a finite number")
+    return value
+
+
 def records_from_metrics(metrics: dict) -> list[dict]:
-    """Flat IoU records (value in %) of one evaluation's metrics file (one seed)."""
+    """Flat IoU records (value in %, unrounded: :func:`stored` rounds them for results.json) of
+    one evaluation's metrics file (one seed). A value that is not a finite number is an error
+    naming it."""
     out = []
     for split in ("target_val", "source_val"):
         part = metrics.get(split) or {}
@@ -144,13 +171,15 @@ def records_from_metrics(metrics: dict) -> list[dict]:
             for cls, value in (part.get(region_key) or {}).items():
                 if value is None:
                     continue
+                value = _finite(value, f"{split}.{region_key}.{cls}")
                 out.append({"table": metrics["shift"], "shift": metrics["shift"], "method": metrics["method"],
-                            "class": cls, "split": split, "metric": metric, "value": round(100.0 * value, 2),
+                            "class": cls, "split": split, "metric": metric, "value": 100.0 * value,
                             "seed": metrics.get("seed"), "profile": metrics.get("profile"),
                             "dataset": metrics.get("dataset")})
         if part.get("depth_cee") is not None:       # depth cross-entropy against the LiDAR distribution
             out.append({"table": metrics["shift"], "shift": metrics["shift"], "method": metrics["method"],
-                        "class": "depth", "split": split, "metric": "depth_cee", "value": round(part["depth_cee"], 4),
+                        "class": "depth", "split": split, "metric": "depth_cee",
+                        "value": _finite(part["depth_cee"], f"{split}.depth_cee"),
                         "seed": metrics.get("seed"), "profile": metrics.get("profile"),
                         "dataset": metrics.get("dataset")})
     # the training schedule of the evaluated network: steps per phase, in order ("<k>:<phase>")
@@ -161,7 +190,7 @@ def records_from_metrics(metrics: dict) -> list[dict]:
                     "dataset": metrics.get("dataset")})
     if metrics.get("params_m") is not None:         # the deployed network's size (BatchNorm folded)
         out.append({"table": metrics["shift"], "shift": metrics["shift"], "method": metrics["method"],
-                    "class": "network", "split": "model", "metric": "params_m", "value": round(metrics["params_m"], 3),
+                    "class": "network", "split": "model", "metric": "params_m", "value": _finite(metrics["params_m"], "params_m"),
                     "seed": metrics.get("seed"), "profile": metrics.get("profile"), "dataset": metrics.get("dataset")})
     return out
 
@@ -184,11 +213,11 @@ def records_from_det_metrics(metrics: dict, record_method: str) -> list[dict]:
             "split": metrics["split"], "seed": metrics.get("seed"), "profile": metrics.get("profile"),
             "dataset": metrics.get("dataset")}
     for name in DET_METRICS:
-        out.append({**base, "metric": name, "value": round(100.0 * metrics[name], 2)})
+        out.append({**base, "metric": name, "value": 100.0 * _finite(metrics[name], name)})
     for name in DET_ERRORS:
         value = metrics["tp_errors"].get(name)
         if value is not None and math.isfinite(value):
-            out.append({**base, "metric": name, "value": round(value, 4)})
+            out.append({**base, "metric": name, "value": value})
     return [{f: r[f] for f in RECORD_FIELDS} for r in out]
 
 
@@ -197,7 +226,10 @@ def collect_detection(det_files: dict[Path, str]) -> list[dict]:
     records = []
     for f, name in det_files.items():
         if Path(f).is_file():
-            records += records_from_det_metrics(json.loads(Path(f).read_text()), name)
+            try:
+                records += records_from_det_metrics(json.loads(Path(f).read_text()), name)
+            except ValueError as err:
+                raise ValueError(f"report: metrics file {f}: {err}") from None
     return records
 
 
@@ -208,7 +240,10 @@ def collect(metric_files: list[Path], aliases: dict[str, str] | None = None) -> 
     for f in metric_files:
         if not Path(f).is_file():
             raise FileNotFoundError(f"report: metrics file {f} is missing; run its evaluate stage")
-        rs = records_from_metrics(json.loads(Path(f).read_text()))
+        try:
+            rs = records_from_metrics(json.loads(Path(f).read_text()))
+        except ValueError as err:
+            raise ValueError(f"report: metrics file {f}: {err}") from None
         alias = (aliases or {}).get(Path(f).stem)
         records += [{**r, "method": alias} for r in rs] if alias else rs
     return records
@@ -922,7 +957,7 @@ def write_report(metric_files: list[Path], out_dir: Path, context: dict, *, head
     outputs = {"results": out_dir / "results.json", "tables": out_dir / "tables.md",
                "claims": out_dir / "claims.md", "claims_json": out_dir / "claims.json",
                "page": out_dir / "index.html", "figures": out_dir / "figures"}
-    (out_dir / "results.json").write_text(json.dumps(records, indent=1, allow_nan=False))
+    (out_dir / "results.json").write_text(json.dumps(stored(records), indent=1, allow_nan=False))
     doc = build_tables(records, context)
     (out_dir / "tables.md").write_text(render_markdown(doc))
     claims = evaluate_claims(Lookup(records), context)
