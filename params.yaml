@@ -60,7 +60,8 @@ world:
   map_size_m: 600.0
   # Drives of val scenes keep their ego x beyond val_region * map_size_m + region_margin_m, those
   # of train scenes below val_region * map_size_m - region_margin_m. A margin >= the BEV grid's
-  # half extent (50 m at the paper's grid) keeps every labelled window of the two apart.
+  # half extent times sqrt(2) (the corner of the window, which turns with the ego: 35.4 m at the
+  # default profile's grid, 70.8 m at the paper's) keeps every labelled window of the two apart.
   val_region: 0.55
   region_margin_m: 50.0
   illumination: {severity: 1.0}   # night: darkness, noise, lights
@@ -207,7 +208,7 @@ profiles:
       image_scale: 0.08
       lidar_azimuth_step_deg: 1.5
       map_size_m: 300.0
-      region_margin_m: 25.0
+      region_margin_m: 34.0     # >= 24 m * sqrt(2), the smoke grid's window corner
     depth_gt: {image_scale: 1.0}
     grid:
       xbound: [-24.0, 24.0, 1.0]
@@ -241,8 +242,9 @@ profiles:
     #   10 / 2.13 / 5 were chosen on day2night *source val* with LSS (the README lists the runs);
     #   vehicles are 4% of the cells, and at 2.13 or 5 the camera students' vehicle probabilities
     #   stayed below 0.5. Source-val IoU keeps rising with the samples seen (4x the samples: about
-    #   +3 vehicle, +4 road, +2 lane points); 300 steps of batch 4 is what the 2-hour budget of
-    #   three seeds affords (benchmarks/bench_step.py measures the step).
+    #   +3 vehicle, +4 road, +2 lane points; 8x, 1200 steps of batch 8: 23.7 / 76.5 / 45.1, the
+    #   README's tuning table); 300 steps of batch 4 is what the 2-hour budget of three seeds
+    #   affords (benchmarks/bench_step.py measures the step).
     model: {encoder: small, stochastic_depth: 0.0, neck_channels: 128, context_channels: 32,
             bev_decoder: lean, pooling: sum, discriminator_hidden: 32}
     train: {teacher_steps: 300, student_steps: 300, phase_steps: [120, 180], teacher_batch_size: 4,
@@ -263,7 +265,8 @@ profiles:
     lambda_D2: 0.01               # neck: paper Sec. 3.3 and the official code's weights (Sec. 4's text swaps
                                   # the two places; there is no param for it). L_GT's weight is 1 in every
                                   # method (paper Sec. 3.4 Eq.; the official README's gt_lambda 0.1 is no param)
-    world: {}                     # the synthetic world is not the paper's: the top level's values
+    world: {region_margin_m: 71.0}  # not the paper's world: the top level's, but for the train/val margin the
+                                    # paper's 100 m grid needs on the synthetic world (>= 50 m * sqrt(2))
     split:
       hold_out_source_val: false  # paper appendix A: the whole source trains (751 day, 685 dry scenes; the
                                   # 700 official nuScenes train scenes); official code src/utils/splits.py

@@ -346,8 +346,8 @@ class EvalConfig:
     """Evaluation (dualcross.evaluate). IoU is always at probability 0.5."""
 
     batch_size: int
-    ranges_m: tuple[float, float]   # near / mid / far split: cell-centre max(|x|, |y|) <= r1 is near,
-                                    # <= r2 mid, else far (the official square masks: 15, 30 m)
+    ranges_m: tuple[float, float]   # near / mid / far split: cell-centre max(|x|, |y|) < r1 is near,
+                                    # < r2 mid, else far (the official square masks: 15, 30 m)
     pictures: int                   # target-val samples rendered as prediction pictures
     fps_iterations: int             # timed batch-1 forward passes (speed goes to MLflow only)
     precision: Literal["fp32", "bf16", "auto"]   # autocast of the evaluation forward passes
@@ -499,10 +499,15 @@ class Params:
         if self.source.dataset == "synthetic" and self.depth_gt.nsweeps > self.world.sweeps_per_keyframe + 1:
             problems.append(f"depth_gt.nsweeps: {self.depth_gt.nsweeps} sweeps need world.sweeps_per_keyframe "
                             f">= {self.depth_gt.nsweeps - 1}, got {self.world.sweeps_per_keyframe}")
+        # The labelled window turns with the ego, so it reaches half * sqrt(2) from it (its corner);
+        # train and val egos are 2 * region_margin_m apart at least (WorldConfig.regions).
         half = max(abs(v) for v in (*self.grid.xbound[:2], *self.grid.ybound[:2]))
-        if self.source.dataset == "synthetic" and self.world.region_margin_m < half:
-            problems.append(f"world.region_margin_m: {self.world.region_margin_m} m is less than the BEV grid's "
-                            f"half extent ({half} m), so train and val drives could label the same street")
+        reach = math.ceil(half * math.sqrt(2) * 10) / 10
+        if self.source.dataset == "synthetic" and self.world.region_margin_m < reach:
+            problems.append(f"world.region_margin_m: {self.world.region_margin_m} m is less than the reach of the BEV "
+                            f"grid's window from the ego ({reach} m: its half extent {half} m times sqrt(2), the "
+                            f"corner of the window turned with the ego), so train and val drives could label the "
+                            f"same street")
         if self.source.dataset != "synthetic" and not (self.source.nuscenes_root or self.source.lyft_root):
             problems.append(f"source: dataset {self.source.dataset!r} reads real data; set source.nuscenes_root "
                             f"and/or source.lyft_root")

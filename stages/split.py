@@ -8,7 +8,10 @@ shift the data cannot build is skipped with a note.
 
 Every manifest written is validated (dualcross.data.splits.validate_manifest): a scene in two of
 source_train / source_val / target_train / target_val, or a progressive phase scene outside the
-target part it is cut from, stops the stage naming the shift and the scenes."""
+target part it is cut from, stops the stage naming the shift and the scenes. On the synthetic world
+it also checks the drives' regions (dualcross.data.splits.region_problems): a training scene the
+world drove in a map's held-out val region, on a map where the shift validates (what
+``split.hold_out_source_val: false`` does there), stops it too."""
 from __future__ import annotations
 
 import argparse
@@ -20,7 +23,7 @@ from dualcross.config import Params, load
 from dualcross.data.devkit import official_nuscenes_split
 from dualcross.data.sources import open_datasets
 from dualcross.data.splits import (SHIFTS, Manifest, SceneInfo, build_manifest, check_real_counts,
-                                   dataset_of_domain, validate_manifest)
+                                   dataset_of_domain, region_problems, validate_manifest)
 from dualcross.world.generate import WORLD_SPLIT
 
 
@@ -99,6 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     named, counts = {}, {}
+    locations = {s.name: s.location for s in scenes}
     for name in SHIFTS:
         try:
             m = build_manifest(scenes, SHIFTS[name], params.split.hold_out_source_val, lists, real)
@@ -117,6 +121,15 @@ def main(argv: list[str] | None = None) -> int:
         problems = validate_manifest(m)
         if problems:
             raise SplitError("a manifest would leak scenes between its parts:\n  " + "\n  ".join(problems))
+        if not real:
+            problems = region_problems(m, lists, locations)
+            if problems:
+                hint = ("\n  split.hold_out_source_val: false trains on the source domain's val scenes, which the "
+                        "synthetic world drives in the held-out region of maps the target's val scenes share; keep "
+                        "it true on the synthetic world (false is the paper's setting for real data)"
+                        if not params.split.hold_out_source_val else "")
+                raise SplitError("a manifest would put training drives on the streets of its validation drives:\n  "
+                                 + "\n  ".join(problems) + hint)
         (out / f"{name}.json").write_text(json.dumps(asdict(m), indent=1))
         named.update(nuscenes_split_names(m))
         counts[name] = {part: len(getattr(m, part)) for part in ("source_train", "source_val", "target_train", "target_val")}

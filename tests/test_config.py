@@ -140,10 +140,16 @@ def test_seeds_are_a_list_of_distinct_seeds():
 
 
 def test_the_val_region_keeps_train_and_val_drives_apart():
+    # the default grid's window (+-25 m) turns with the ego, so its corner reaches 35.4 m: a margin
+    # of 30 m (above the half extent, which the check compared with before) lets windows overlap
+    for margin in (20.0, 30.0):
+        r = raw()
+        r["world"]["region_margin_m"] = margin
+        assert any(p.startswith(f"world.region_margin_m: {margin} m is less than the reach of the BEV grid's "
+                                f"window from the ego (35.4 m") for p in problems(r))
     r = raw()
-    r["world"]["region_margin_m"] = 20.0             # the paper grid reaches 50 m
-    assert any(p.startswith("world.region_margin_m: 20.0 m is less than the BEV grid's half extent")
-               for p in problems(r))
+    r["world"]["region_margin_m"] = 35.4
+    resolve(r)
     r = raw()
     r["world"]["map_size_m"] = 200.0
     assert any("region is x in" in p for p in problems(r))

@@ -183,3 +183,34 @@ def test_a_damaged_file_found_by_a_worker_is_named(smoke_world, world_copy, tmp_
         with pytest.raises(DataError, match=lidar.name):
             depth_gt.main(["--params", str(smoke_world.params), "--world", str(world_copy),
                            "--splits", str(smoke_world.splits), "--out", str(tmp_path / workers), "--workers", workers])
+
+
+def test_training_refuses_a_manifest_edited_to_leak_and_a_cache_of_other_classes(smoke_world, tmp_path):
+    """A manifest edited after the split stage wrote it (a target-val scene added to target_train)
+    and a cache whose label channels are in another class order are refused by name, before any
+    training or evaluation reads them."""
+    from dualcross.config import load
+    from dualcross.train.data import load_manifest, make_dataset
+    splits = tmp_path / "splits"
+    shutil.copytree(smoke_world.splits, splits)
+    path = splits / "day2night.json"
+    m = json.loads(path.read_text())
+    assert load_manifest(splits, "day2night") == m
+    m["target_train"].append(m["target_val"][0])
+    path.write_text(json.dumps(m))
+    with pytest.raises(ValueError, match=rf"(?s)day2night.json leaks scenes.*in both target_train and target_val: "
+                                         rf"{m['target_val'][0]}"):
+        load_manifest(splits, "day2night")
+
+    params = load(smoke_world.params)
+    m = json.loads((smoke_world.splits / "day2night.json").read_text())
+    assert len(make_dataset(smoke_world.cache, m["target"], m["target_val"], params, train=False, label=1, seed=0))
+    cache = tmp_path / "cache"
+    shutil.copytree(smoke_world.cache, cache)
+    index = cache / "nuscenes" / "index.json"
+    raw = json.loads(index.read_text())
+    raw["classes"] = ["road", "vehicle", "lane"]
+    index.write_text(json.dumps(raw))
+    with pytest.raises(ValueError, match=r"holds labels of classes \['road', 'vehicle', 'lane'\], params "
+                                         r"labels.classes are \['vehicle', 'road', 'lane'\]"):
+        make_dataset(cache, m["target"], m["target_val"], params, train=False, label=1, seed=0)

@@ -280,8 +280,25 @@ def test_perfect_head_outputs_decode_to_the_ground_truth(det_world):
         cells = grid.cell_of(lab.centre)
         inside[t] = boxes_of_labels(lab.take((cells[:, 0] >= 0) & (cells[:, 0] < nx) & (cells[:, 1] >= 0)
                                              & (cells[:, 1] < ny)), attributes=False)
-    truth = evaluate_submission(data.db, make_submission(inside, poses), scenes, tmp / "truth")
-    assert ours.mean_ap > 0.3
+    # every decoded box is one ground-truth box of the grid, to rounding, one to one
+    import dataclasses
+    matched = {}
+    for t, d in zip(tokens, decoded):
+        truth_boxes, found = list(inside[t]), []
+        assert len(d.names) == len(truth_boxes), t
+        for box in boxes_of(d):
+            j = min((j for j, g in enumerate(truth_boxes) if g is not None and g.name == box.name),
+                    key=lambda j: np.hypot(*np.subtract(truth_boxes[j].centre[:2], box.centre[:2])))
+            g = truth_boxes[j]
+            assert np.allclose(box.centre, g.centre, atol=1e-3) and np.allclose(box.size, g.size, rtol=1e-3), (t, box, g)
+            assert abs(np.sin(box.yaw - g.yaw)) < 1e-3 and np.cos(box.yaw - g.yaw) > 0, (t, box, g)
+            found.append(dataclasses.replace(g, score=box.score))
+            truth_boxes[j] = None
+        matched[t] = found
+    # the truth scored in the decoded boxes' order and scores: every score is tied (all targets are
+    # peaks of 1), and the devkit breaks ties by submission order, which moved APs by a few points
+    truth = evaluate_submission(data.db, make_submission(matched, poses), scenes, tmp / "truth")
+    assert ours.mean_ap > 0.1
     assert ours.mean_ap == pytest.approx(truth.mean_ap, abs=0.01)
     # per class as the ground truth within the grid (the devkit scores boxes out to 40-50 m, beyond
     # the smoke grid's 24 m, hence APs below 1); the matched boxes sit where the truth is

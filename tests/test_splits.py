@@ -165,3 +165,74 @@ def test_the_split_stage_refuses_a_leaking_manifest(smoke_world, tmp_path, monke
     path.write_text(json.dumps(lists))
     with pytest.raises(SystemExit, match=lists["train"][0]):
         split.main(["--params", str(smoke_world.params), "--world", str(world), "--out", str(tmp_path / "s")])
+
+
+def test_training_on_the_held_out_region_of_a_map_the_shift_validates_on_is_refused():
+    from dualcross.data.splits import region_problems
+    lists = {"train": ["a", "b", "c"], "val": ["v1", "v2", "w1"]}
+    where = {"a": "onenorth", "b": "onenorth", "c": "boston", "v1": "onenorth", "v2": "onenorth", "w1": "boston"}
+    clean = {"shift": "day2night", "source_train": ["a"], "source_val": [], "target_train": ["b"],
+             "target_val": ["v1"], "phases": {}}
+    assert region_problems(clean, lists, where) == []
+    # a val-region drive on a map where target_val drives, trained on: refused by name
+    leak = {**clean, "source_train": ["a", "v2"]}
+    assert region_problems(leak, lists, where) == [
+        "day2night: source_train has 1 scene(s) the world drove in its val region of onenorth, where "
+        "validation drives of this shift are: v2"]
+    # the same on a map no val part drives is no leak (Boston day scenes of day→night)
+    assert region_problems({**clean, "source_train": ["a", "w1"]}, lists, where) == []
+    # and a val scene driven in a training region of a map the shift trains on
+    swapped = {**clean, "target_val": ["v1", "a"], "source_train": ["b"], "target_train": ["c"]}
+    assert any("target_val has 1 scene(s) the world drove in its train region of onenorth" in p
+               for p in region_problems(swapped, lists, where))
+
+
+def test_the_split_stage_refuses_holding_no_source_val_out_on_the_synthetic_world(smoke_world, tmp_path):
+    """split.hold_out_source_val: false (the paper's setting for real data) would train day→night's
+    source on the day val drives of the Singapore maps that the night val drives share."""
+    from pathlib import Path
+
+    import yaml
+
+    from stages import split
+    raw = yaml.safe_load(Path(smoke_world.params).read_text())
+    raw["split"]["hold_out_source_val"] = False
+    params = tmp_path / "params.yaml"
+    params.write_text(yaml.safe_dump(raw, sort_keys=False))
+    with pytest.raises(SystemExit, match=r"(?s)day2night: source_train has \d+ scene\(s\) the world drove in its "
+                                         r"val region of singapore-onenorth.*split\.hold_out_source_val: false"):
+        split.main(["--params", str(params), "--world", str(smoke_world.world), "--out", str(tmp_path / "s")])
+
+
+def _planned_manifests(params):
+    """The manifests the split stage builds from the world that ``params`` plan, without rendering
+    it: the world's scene plan (names, maps, domains, train or val region) through build_manifest."""
+    from dualcross.world.generate import plan_jobs
+    jobs = plan_jobs(params.world)
+    scenes = [SceneInfo(j.name, ", ".join(["Night"] * j.night_domain + ["Rain"] * j.rain_domain), j.location,
+                        j.dataset) for j in jobs]
+    lists = {"train": [j.name for j in jobs if j.split == "train"], "val": [j.name for j in jobs if j.split == "val"]}
+    return {name: build_manifest(scenes, SHIFTS[name], params.split.hold_out_source_val, lists)
+            for name in params.shifts}
+
+
+def test_the_planned_manifests_are_the_split_stages(smoke_world):
+    from dualcross.config import load
+    from dataclasses import asdict
+    for name, planned in _planned_manifests(load(smoke_world.params)).items():
+        assert asdict(planned) == json.loads((smoke_world.splits / f"{name}.json").read_text()), name
+
+
+def test_every_shift_of_the_default_profile_validates_on_at_least_200_samples_a_side():
+    from pathlib import Path
+
+    from dualcross.config import load
+    params = load(Path(__file__).resolve().parents[1] / "params.yaml")
+    assert params.profile == "default"
+    per_scene = params.world.samples_per_scene
+    counts = {name: (per_scene * len(m.target_val), per_scene * len(m.source_val))
+              for name, m in _planned_manifests(params).items()}
+    assert set(counts) == {"day2night", "dry2rain", "boston2singapore", "nuscenes2lyft"}
+    small = {name: c for name, c in counts.items() if min(c) < 200}
+    assert not small, f"(target-val, source-val) samples under 200: {small}"
+    assert counts["day2night"] == (200, 328) and counts["boston2singapore"] == (312, 216)   # the README's

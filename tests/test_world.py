@@ -162,8 +162,9 @@ def test_descriptions_follow_the_scene(smoke_world, nusc):
 
 def test_val_scenes_are_driven_in_the_held_out_region(smoke_world, nusc):
     """Every key-frame ego position of a val scene lies in the map's val region, and those of a
-    train scene in its train region: the two are region_margin_m (>= the BEV half extent) away
-    from the boundary, so no val BEV window overlaps a training one."""
+    train scene in its train region: the two are region_margin_m (>= the BEV half extent times
+    sqrt(2), the corner of the window turned with the ego) away from the boundary, so no val BEV
+    window overlaps a training one."""
     params = load(smoke_world.params)
     regions = params.world.regions()
     lists = json.loads((smoke_world.world / "nuscenes" / "world_split.json").read_text())
@@ -178,7 +179,7 @@ def test_val_scenes_are_driven_in_the_held_out_region(smoke_world, nusc):
             pose = nusc.get("ego_pose", nusc.get("sample_data", sample["data"]["LIDAR_TOP"])["ego_pose_token"])
             assert lo <= pose["translation"][0] <= hi, (scene["name"], pose["translation"])
             token = sample["next"]
-    assert regions["val"][0] - regions["train"][1] >= 2 * half
+    assert regions["val"][0] - regions["train"][1] >= 2 * half * 2 ** 0.5
 
 
 def test_more_sweeps_keep_the_images_the_shared_sweeps_and_the_cache(smoke_world, tmp_path):

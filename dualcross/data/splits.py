@@ -202,6 +202,33 @@ def validate_manifest(manifest: Manifest | dict) -> list[str]:
     return problems
 
 
+def region_problems(manifest: Manifest | dict, lists: dict[str, list[str]], locations: dict[str, str]) -> list[str]:
+    """Problems (empty when clean) of a synthetic world's manifest: a training scene (source_train,
+    target_train, a phase's target_train) that the world drove in a map's held-out val region, on
+    a map where a val part of the manifest drives; or a val scene driven in a training region on a
+    map where the manifest trains. Either puts training drives on the streets of validation
+    drives. ``lists``: the world's {"train": [...], "val": [...]} (its world_split.json);
+    ``locations``: {scene: map}."""
+    m = manifest if isinstance(manifest, dict) else asdict(manifest)
+    train_parts = {"source_train": m["source_train"], "target_train": m["target_train"],
+                   **{f"phase {name} target_train": ph["target_train"] for name, ph in m.get("phases", {}).items()}}
+    val_parts = {"source_val": m["source_val"], "target_val": m["target_val"],
+                 **{f"phase {name} target_val": ph["target_val"] for name, ph in m.get("phases", {}).items()}}
+    world_train, world_val = set(lists.get("train", [])), set(lists.get("val", []))
+    train_maps = {locations.get(s) for names in train_parts.values() for s in names}
+    val_maps = {locations.get(s) for names in val_parts.values() for s in names}
+    problems = []
+    for parts, kind, region, other_maps, other in ((train_parts, "val", world_val, val_maps, "validation"),
+                                                  (val_parts, "train", world_train, train_maps, "training")):
+        for part, names in parts.items():
+            bad = sorted(s for s in names if s in region and locations.get(s) in other_maps)
+            if bad:
+                maps = sorted({locations[s] for s in bad})
+                problems.append(f"{m['shift']}: {part} has {len(bad)} scene(s) the world drove in its {kind} region "
+                                f"of {', '.join(maps)}, where {other} drives of this shift are: {', '.join(bad[:10])}")
+    return problems
+
+
 # The paper's counts on real nuScenes v1.0-trainval and Lyft (appendix A; docs/official-code.md §2).
 EXPECTED_REAL = {
     "boston": (350, 117), "singapore": (287, 96), "night": (74, 25), "rain": (124, 41),

@@ -25,6 +25,7 @@ from dualcross.config import Params
 from dualcross.data.batch import Batch
 from dualcross.data.cache import Cache
 from dualcross.data.dataset import DatasetOptions, DriveDataset, collate, reference_focal
+from dualcross.data.splits import validate_manifest
 
 SPLIT_PARTS = ("source_train", "source_val", "target_train", "target_val")
 
@@ -44,7 +45,14 @@ def load_manifest(splits_dir: Path, shift: str) -> dict:
     if not path.is_file():
         raise FileNotFoundError(f"split manifest {path} is missing; is {shift!r} in params `shifts` "
                                 f"and has the split stage run?")
-    return json.loads(path.read_text())
+    manifest = json.loads(path.read_text())
+    # the split stage validated it when it wrote it; a manifest edited or copied in since is
+    # checked again, so that nothing trains on a scene it is evaluated on
+    problems = validate_manifest(manifest)
+    if problems:
+        raise ValueError(f"split manifest {path} leaks scenes between its parts (re-run the split stage):\n  "
+                         + "\n  ".join(problems))
+    return manifest
 
 
 def make_dataset(cache_root: Path, domain: str, scenes: list[str], params: Params, *, train: bool,
@@ -55,6 +63,10 @@ def make_dataset(cache_root: Path, domain: str, scenes: list[str], params: Param
     ``seed`` the training seed (augmentation draws), ``focal`` the source's fitted focal lengths
     for FoV matching (None: no matching), ``legacy_images`` see DatasetOptions."""
     cache = open_cache(str(Path(cache_root) / dataset_of(domain)))
+    if list(cache.index.get("classes", [])) != list(params.labels.classes):
+        # the labels' channels are in the cache's class order: another order would swap the IoUs
+        raise ValueError(f"cache {cache.folder} holds labels of classes {cache.index.get('classes')}, params "
+                         f"labels.classes are {list(params.labels.classes)}; re-run the depth_gt stage")
     ids = cache.scene_samples(set(scenes))
     if not ids:
         raise ValueError(f"no cached samples for the {len(scenes)} {domain} scenes in {cache.folder}")
