@@ -18,7 +18,8 @@
   is a timing, so it is printed and logged to MLflow, never written into a DVC output.
 
 Forward passes run under the params' evaluation precision (``eval.precision``, dualcross.runtime).
-A non-finite logit stops the evaluation naming the model: no NaN reaches a metrics file.
+A non-finite logit stops the evaluation naming the model and the samples, on every process of a
+sharded evaluation: no NaN reaches a metrics file.
 """
 from __future__ import annotations
 
@@ -116,20 +117,33 @@ def evaluate_split(network: LiftSplatNet, loader, classes: list[str], grid: Grid
     totals = IouTotals(list(classes), region_masks(grid, ranges_m))
     ce_sum, ce_cells, samples = 0.0, 0, 0
     device = next(network.parameters()).device
+    bad = None                                   # the tokens of the first batch with a non-finite logit
     with torch.inference_mode(), (autocast or contextlib.nullcontext)():
         for batch in loader:
             batch = batch.to(device, non_blocking=True)
             output = network(batch)
             if not torch.isfinite(output.logits).all():
-                raise FloatingPointError(f"non-finite BEV logits on samples {batch.tokens}: the model is "
-                                         f"broken (diverged training?); no metrics written")
+                bad = list(batch.tokens)
+                break
             totals.update(output.logits.float(), batch.bev, batch.bev_valid)
             if output.depth_logits is not None:
                 s, c = depth_ce_totals(output, batch)
                 ce_sum, ce_cells = ce_sum + s, ce_cells + c
             samples += batch.size
-    if dist is not None and dist.active:
+    active = dist is not None and dist.active
+    # Every rank learns whether any rank met a non-finite logit before the sums are reduced, and
+    # all of them stop with this error: a rank that raised alone left the others in the all-reduce
+    # below, where they failed with gloo's "Connection reset by peer" once it exited (or waited for
+    # the group's timeout while it lingered), an error that names neither the model nor the samples.
+    broken = bad is not None
+    if active:
         from dualcross.distributed import all_sum
+        broken = bool(all_sum(torch.tensor([float(broken)], dtype=torch.float64), dist).item() > 0)
+    if broken:
+        where = f"samples {bad}" if bad is not None else "the samples of another process"
+        raise FloatingPointError(f"non-finite BEV logits on {where}: the model is broken (diverged "
+                                 f"training?); no metrics written")
+    if active:
         totals.intersection = all_sum(totals.intersection, dist)
         totals.union = all_sum(totals.union, dist)
         totals.labelled = all_sum(totals.labelled, dist)

@@ -208,6 +208,68 @@ def test_sharded_evaluation_gives_the_one_process_iou(ddp_runs, smoke_world):
         assert sharded[split]["depth_cee"] == pytest.approx(plain[split]["depth_cee"], rel=1e-9)
 
 
+class _Batch:
+    """The part of dualcross.data.batch.Batch that evaluate_split reads."""
+
+    def __init__(self, tokens: list[str], classes: int = 2, cells: int = 4) -> None:
+        self.tokens, self.size = tokens, len(tokens)
+        self.bev = torch.zeros(len(tokens), classes, cells, cells)
+        self.bev_valid = torch.ones(len(tokens), classes, dtype=torch.bool)
+
+    def to(self, device, non_blocking=False):
+        return self
+
+
+class _Net(torch.nn.Module):
+    """Constant logits; NaN on the batch whose first token is ``nan_on``."""
+
+    def __init__(self, nan_on: str | None) -> None:
+        super().__init__()
+        self.scale = torch.nn.Parameter(torch.ones(()))
+        self.nan_on = nan_on
+
+    def forward(self, batch):
+        from types import SimpleNamespace
+        logits = torch.full_like(batch.bev, -1.0) * self.scale
+        if batch.tokens[0] == self.nan_on:
+            logits[0, 0, 0, 0] = float("nan")
+        return SimpleNamespace(logits=logits, depth_logits=None)
+
+
+def _nan_eval_worker(rank: int, world: int, port: int, out: str) -> None:
+    import datetime
+
+    import torch.distributed as td
+
+    from dualcross.config import GridConfig
+    from dualcross.evaluate import evaluate_split
+    os.environ.update(MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port))
+    # a short timeout: a rank left waiting in an all-reduce fails the test instead of hanging it
+    # (before the fix rank 0 failed with gloo's "Connection reset by peer" once rank 1 had left)
+    td.init_process_group("gloo", rank=rank, world_size=world, timeout=datetime.timedelta(seconds=20))
+    dist = distributed.Dist(rank=rank, local_rank=rank, world_size=world)
+    grid = GridConfig(xbound=(-2.0, 2.0, 1.0), ybound=(-2.0, 2.0, 1.0), zbound=(-1.0, 1.0, 2.0),
+                      dbound=(1.0, 5.0, 1.0), stride=4)
+    # rank 1 meets a NaN on its first batch; rank 0 has three clean batches to go through
+    loader = [_Batch([f"r{rank}-b{i}"]) for i in range(3)]
+    try:
+        evaluate_split(_Net(nan_on="r1-b0"), loader, ["a", "b"], grid, (1.0, 2.0), dist=dist)
+        outcome = "no error"
+    except FloatingPointError as err:
+        outcome = f"FloatingPointError: {err}"
+    except Exception as err:                     # a gloo timeout, if the ranks did not stop together
+        outcome = f"{type(err).__name__}: {err}"
+    Path(out, f"rank{rank}.txt").write_text(outcome)
+    td.destroy_process_group()
+
+
+def test_a_non_finite_logit_on_one_rank_stops_every_rank_of_a_sharded_evaluation(tmp_path):
+    torch.multiprocessing.spawn(_nan_eval_worker, args=(2, free_port(), str(tmp_path)), nprocs=2)
+    zero, one = ((tmp_path / f"rank{r}.txt").read_text() for r in range(2))
+    assert one.startswith("FloatingPointError") and "r1-b0" in one, one
+    assert zero.startswith("FloatingPointError") and "another process" in zero, zero
+
+
 # ------------------------------------------------------------------------------------------
 # The launcher and the params it reads
 # ------------------------------------------------------------------------------------------
