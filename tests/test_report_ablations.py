@@ -295,3 +295,13 @@ def test_the_iou_chart_draws_no_error_bar_for_a_single_seed(tmp_path, monkeypatc
     iou_figure("day2night", three, context(["lss"]), tmp_path)
     import math
     assert math.isnan(seen[0][0]) and seen[1][0] == pytest.approx(2.484, abs=1e-3)
+
+
+def test_two_evaluations_of_one_method_and_seed_are_refused_naming_their_profiles():
+    # a per-seed record of another profile would otherwise replace this one's in the lookup
+    rs = records({("day2night", "lss"): [10.0, 11.0, 12.0]})
+    other = {**rs[1], "value": 40.0, "profile": "smoke"}
+    with pytest.raises(ValueError, match=r"day2night, method lss, vehicle iou on target_val, seed 1: "
+                                         r"profile 'default'.*profile 'smoke'"):
+        Lookup(rs + [other])
+    Lookup(rs)                                      # one record per key and seed, aggregates included

@@ -291,15 +291,27 @@ def aggregate(records: list[dict]) -> list[dict]:
 
 
 class Lookup:
-    """Per-seed values and aggregates of the records, by (shift, method, class, split, metric)."""
+    """Per-seed values and aggregates of the records, by (shift, method, class, split, metric).
+
+    The key has no profile or dataset: one report is of one run of the pipeline. Two records of
+    one key and seed (evaluations of two profiles, or a metrics file read twice) are an error
+    naming them, never one silently taking the other's place."""
 
     def __init__(self, records: list[dict]) -> None:
         self.per_seed: dict[tuple, dict[int, float]] = defaultdict(dict)
         self.agg: dict[tuple, dict] = {}
         self.ran: dict[tuple, set[int]] = defaultdict(set)
         self.profiles: dict[tuple, tuple[str, str]] = {}
+        first: dict[tuple, dict] = {}
         for r in records:
             key = (r["shift"], r["method"], r["class"], r["split"], r["metric"])
+            seen = first.setdefault((*key, r.get("seed")), r)
+            if seen is not r:
+                raise ValueError(
+                    f"report: two records of shift {key[0]}, method {key[1]}, {key[2]} {key[4]} on {key[3]}, "
+                    f"seed {r.get('seed')}: profile {seen.get('profile')!r} / dataset {seen.get('dataset')!r} and "
+                    f"profile {r.get('profile')!r} / dataset {r.get('dataset')!r}; one report takes one "
+                    f"evaluation of each method and seed")
             if r.get("seed") is None:
                 self.agg[key] = r
             else:
