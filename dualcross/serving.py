@@ -3,12 +3,20 @@
 ``LiftSplatNet`` takes a :class:`dualcross.data.batch.Batch`; :class:`BevSegmenter` takes the
 tensors a caller has (images and calibration, and the LiDAR inputs of the networks that need
 them) by name and returns the BEV logits. The evaluation logs one per evaluated run as an MLflow
-model (``dualcross.tracking.Run.log_model``), so that
-``mlflow.pytorch.load_model("models:/dualcross-<shift>-<method>/latest")`` gives a network that
-runs without the pipeline's data classes. Loading it needs the ``dualcross`` package installed
-(the model is a pickled module of its classes).
+model (``dualcross.tracking.Run.log_model``) whose ``python_function`` flavor loads through this
+module (:func:`_load_pyfunc`): ``mlflow.pyfunc.load_model("models:/dualcross-<shift>-<method>/latest")``
+gives a model whose ``predict`` takes the named arrays of the signature (a dict) and returns the
+logits as an array, in Python and behind ``mlflow models serve``; its ``get_raw_model()`` is the
+torch module. Loading it needs the ``dualcross`` package installed (the module is pickled with
+its classes).
+
+MLflow's ``pytorch`` flavor is not used: its ``python_function`` interface passes one array or
+DataFrame to the module, so a model of several named inputs fails MLflow's own check of the
+input example when it is logged, and cannot be served.
 """
 from __future__ import annotations
+
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -55,3 +63,43 @@ def example_inputs(batch: Batch, needs: tuple[str, ...]) -> dict[str, np.ndarray
     """The first sample of ``batch`` as the named float32 arrays BevSegmenter takes."""
     names = ("images", "intrinsics", "ego_T_cam", "post_rot", "post_tran", *needs)
     return {name: getattr(batch, name)[:1].detach().float().cpu().numpy() for name in names}
+
+
+NETWORK_FILE = "network.pt"          # the pickled BevSegmenter in the logged model's data folder
+
+
+class PyfuncBevSegmenter:
+    """MLflow's ``python_function`` interface of a logged :class:`BevSegmenter`."""
+
+    def __init__(self, module: BevSegmenter) -> None:
+        self.module = module.eval()
+
+    def get_raw_model(self) -> BevSegmenter:
+        return self.module
+
+    def predict(self, data, params=None) -> np.ndarray:
+        """``data``: {input name: array} as the model's signature names them (MLflow has checked
+        names, dtypes and shapes against it) -> BEV logits (B, K, X, Y) float32."""
+        if not isinstance(data, dict):
+            raise TypeError(f"predict takes a dict of named arrays ({', '.join(self.inputs())}), "
+                            f"got {type(data).__name__}")
+        with torch.inference_mode():
+            logits = self.module(**{k: torch.as_tensor(np.asarray(v, dtype=np.float32)) for k, v in data.items()})
+        return logits.float().numpy()
+
+    def inputs(self) -> tuple[str, ...]:
+        return ("images", "intrinsics", "ego_T_cam", "post_rot", "post_tran", *self.module.needs)
+
+
+def save_network(module: BevSegmenter, folder: Path) -> Path:
+    """Pickle ``module`` into ``folder`` as the data file :func:`_load_pyfunc` reads."""
+    path = Path(folder) / NETWORK_FILE
+    torch.save(module, path)
+    return path
+
+
+def _load_pyfunc(path: str) -> PyfuncBevSegmenter:
+    """MLflow's loader hook (the model's ``loader_module`` is this module): ``path`` is the local
+    copy of the data file the model was logged with."""
+    module = torch.load(Path(path), map_location="cpu", weights_only=False)   # our own pickled classes
+    return PyfuncBevSegmenter(module)

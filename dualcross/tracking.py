@@ -342,19 +342,26 @@ class Run:
 
     def log_model(self, module, example: Mapping[str, Any], registered_name: str,
                   aliases: tuple[str, ...] = (), description: str = "") -> str | None:
-        """Log ``module`` (a torch module whose forward takes the tensors of ``example`` by name
-        and returns one tensor) as this run's MLflow model ``model``, with a signature and the
-        input example, and register it as a new version of ``registered_name``; ``aliases``
-        then point at that version (``latest`` needs none: ``models:/<name>/latest`` is
-        MLflow's own, and MLflow reserves it as an alias). Returns the version, or None when
-        tracking is off or the store failed (a warning says so)."""
+        """Log ``module`` (a :class:`dualcross.serving.BevSegmenter`: its forward takes the tensors
+        of ``example`` by name and returns the logits) as this run's MLflow model ``model``, with
+        a signature and the input example, and register it as a new version of
+        ``registered_name``; ``aliases`` then point at that version (``latest`` needs none:
+        ``models:/<name>/latest`` is MLflow's own, and MLflow reserves it as an alias). The model
+        is a ``python_function`` model loaded by dualcross.serving (whose docstring says why not
+        the ``pytorch`` flavor), so MLflow's check of the input example when it logs the model
+        runs the network through the serving path. Returns the version, or None when tracking is
+        off or the store failed (a warning says so)."""
         if self.run_id is None:
             return None
         result: list[str] = []
 
         def call() -> None:
+            import tempfile
+
             import numpy as np
             import torch
+
+            from dualcross.serving import save_network
             mlflow = _mlflow()
             from mlflow.models import ModelSignature
             from mlflow.types import Schema, TensorSpec
@@ -365,11 +372,11 @@ class Run:
                 inputs=Schema([TensorSpec(v.dtype, (-1, *v.shape[1:]), k) for k, v in inputs.items()]),
                 outputs=Schema([TensorSpec(np.dtype(np.float32), (-1, *output.shape[1:]), "logits")]))
             mlflow.set_tracking_uri(self.uri)
-            with mlflow.start_run(run_id=self.run_id):
-                info = mlflow.pytorch.log_model(
-                    module, name="model", signature=signature, input_example=inputs,
+            with tempfile.TemporaryDirectory() as folder, mlflow.start_run(run_id=self.run_id):
+                info = mlflow.pyfunc.log_model(
+                    name="model", loader_module="dualcross.serving", data_path=str(save_network(module, Path(folder))),
+                    signature=signature, input_example=inputs,
                     registered_model_name=registered_name, await_registration_for=0,
-                    serialization_format="pickle",   # a pickled module: pt2 traces one input tuple
                     # explicit, so that MLflow does not load the model in a subprocess to infer them
                     pip_requirements=[f"torch=={torch.__version__.split('+')[0]}", "dualcross"])
             version = str(info.registered_model_version)

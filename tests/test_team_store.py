@@ -82,9 +82,6 @@ def test_the_stages_log_into_a_team_server(smoke_world, tmp_path, server):
     assert {"metrics.json", "pictures"} <= names
     assert any(artifacts.rglob("metrics.json"))                  # stored by the server, not by the client
     mlflow.set_tracking_uri(url)
-    network = mlflow.pytorch.load_model(f"models:/dualcross-{SHIFT}-lss/latest")
+    network = mlflow.pyfunc.load_model(f"models:/dualcross-{SHIFT}-lss/latest")
     example = mlflow.models.Model.load(f"models:/dualcross-{SHIFT}-lss/latest").load_input_example()
-    import torch
-    with torch.inference_mode():
-        logits = network(**{k: torch.as_tensor(v) for k, v in example.items()})
-    assert logits.shape[:2] == (1, 3)
+    assert network.predict(example).shape[:2] == (1, 3)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import json
 
+import numpy as np
 import pytest
 
 from stages import evaluate, student, teacher
@@ -86,18 +87,31 @@ def test_teacher_student_evaluate_and_oracle_stages(smoke_world, tmp_path, store
     from dualcross.tracking import ui_url
     assert ui_url("dualcross", store).endswith(f"/#/experiments/{experiment.experiment_id}?workflowType=machine_learning")
     mlflow.set_tracking_uri(store)
-    model = mlflow.pytorch.load_model(f"models:/dualcross-{SHIFT}-dualcross/latest")
-    same = mlflow.pytorch.load_model(f"models:/dualcross-{SHIFT}-dualcross@seed0")
+    model = mlflow.pyfunc.load_model(f"models:/dualcross-{SHIFT}-dualcross/latest")
+    same = mlflow.pyfunc.load_model(f"models:/dualcross-{SHIFT}-dualcross@seed0")
     example = mlflow.models.Model.load(f"models:/dualcross-{SHIFT}-dualcross/latest").load_input_example()
+    assert set(example) == {"images", "intrinsics", "ego_T_cam", "post_rot", "post_tran"}
+    logits = model.predict(example)                                   # the pyfunc interface: a dict of arrays
+    assert logits.shape[:2] == (1, 3) and logits.dtype == np.float32 and np.isfinite(logits).all()
+    assert np.array_equal(logits, same.predict(example))
     import torch
-    inputs = {k: torch.as_tensor(v) for k, v in example.items()}
+    network = model.get_raw_model()                                   # the torch module
     with torch.inference_mode():
-        logits = model(**inputs)
-    assert tuple(logits.shape[:2]) == (1, 3) and torch.isfinite(logits).all()
-    assert torch.equal(logits, same(**inputs))
-    teacher_model = mlflow.pytorch.load_model(f"models:/dualcross-{SHIFT}-lidar_teacher_on_target/latest")
+        direct = network(**{k: torch.as_tensor(v) for k, v in example.items()})
+    assert np.array_equal(direct.numpy(), logits)
+    # what `mlflow models predict` and `mlflow models serve` do with a JSON request: parse it,
+    # check it against the signature and predict (with the pytorch flavor this failed: MLflow's
+    # own check of the example, when it logs the model, only warned so on every evaluation)
+    mlflow.models.predict(f"models:/dualcross-{SHIFT}-dualcross/latest", input_data=example, content_type="json",
+                          env_manager="local", output_path=str(tmp_path / "served.json"))
+    served = json.loads((tmp_path / "served.json").read_text())["predictions"]
+    assert np.array_equal(np.asarray(served, dtype=np.float32), logits)
+    teacher_model = mlflow.pyfunc.load_model(f"models:/dualcross-{SHIFT}-lidar_teacher_on_target/latest")
+    teacher_example = mlflow.models.Model.load(
+        f"models:/dualcross-{SHIFT}-lidar_teacher_on_target/latest").load_input_example()
+    assert "depth_gt" in teacher_example and teacher_model.predict(teacher_example).shape[:2] == (1, 3)
     with pytest.raises(ValueError, match="depth_gt"):
-        teacher_model(**{k: v for k, v in inputs.items() if k != "depth_gt"})
+        teacher_model.get_raw_model()(**{k: torch.as_tensor(v) for k, v in example.items()})
 
 
 def test_a_stage_killed_mid_training_resumes_when_rerun(smoke_world, tmp_path, store):
