@@ -98,8 +98,9 @@ def save_network(module: BevSegmenter, folder: Path) -> Path:
     return path
 
 
-def _load_pyfunc(path: str) -> PyfuncBevSegmenter:
+def _load_pyfunc(path: str, model_config=None) -> PyfuncBevSegmenter:
     """MLflow's loader hook (the model's ``loader_module`` is this module): ``path`` is the local
-    copy of the data file the model was logged with."""
+    copy of the data file the model was logged with; ``model_config`` (MLflow passes one when a
+    caller gives it) configures nothing here."""
     module = torch.load(Path(path), map_location="cpu", weights_only=False)   # our own pickled classes
     return PyfuncBevSegmenter(module)

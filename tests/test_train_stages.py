@@ -29,7 +29,7 @@ def run_args(world, *extra: str) -> list[str]:
     return common(world) + ["--shift", SHIFT, "--seed", "0", *extra]
 
 
-def test_teacher_student_evaluate_and_oracle_stages(smoke_world, tmp_path, store):
+def test_teacher_student_evaluate_and_oracle_stages(smoke_world, tmp_path, store, capfd):
     runs, evals = tmp_path / "runs", tmp_path / "eval"
     assert teacher.main(run_args(smoke_world, "--out", str(runs / "teacher"))) == 0
     assert student.main(run_args(smoke_world, "--method", "dualcross", "--teacher", str(runs / "teacher"),
@@ -45,8 +45,14 @@ def test_teacher_student_evaluate_and_oracle_stages(smoke_world, tmp_path, store
     assert list(rows[0]) == ["step", "L_GT", "L_T", "L_dp", "L_D1", "L_D2", "loss", "grad_norm", "lr", "grl"]
     assert [int(r["step"]) for r in rows] == [1, 2, 3, 4]
 
+    capfd.readouterr()
     for name in ("dualcross", "oracle"):
         assert evaluate.main(common(smoke_world) + ["--model", str(runs / name), "--out", str(evals / name)]) == 0
+    logged = capfd.readouterr()
+    # MLflow checks the input example when it logs the model; it only warns when that fails (with
+    # the pytorch flavor it failed on every evaluation)
+    assert "Failed to validate serving input" not in logged.err + logged.out
+    assert "Successfully registered model" in logged.err + logged.out
     metrics = json.loads((evals / "dualcross" / "metrics.json").read_text())
     assert metrics["method"] == "dualcross" and metrics["shift"] == SHIFT and metrics["profile"] == "smoke"
     for split in ("target_val", "source_val"):
@@ -99,9 +105,9 @@ def test_teacher_student_evaluate_and_oracle_stages(smoke_world, tmp_path, store
     with torch.inference_mode():
         direct = network(**{k: torch.as_tensor(v) for k, v in example.items()})
     assert np.array_equal(direct.numpy(), logits)
-    # what `mlflow models predict` and `mlflow models serve` do with a JSON request: parse it,
-    # check it against the signature and predict (with the pytorch flavor this failed: MLflow's
-    # own check of the example, when it logs the model, only warned so on every evaluation)
+    # what `mlflow models predict` and `mlflow models serve --env-manager local` do with a JSON
+    # request: parse it, check it against the signature and predict (with the pytorch flavor,
+    # predict raised TypeError on a dict of inputs)
     mlflow.models.predict(f"models:/dualcross-{SHIFT}-dualcross/latest", input_data=example, content_type="json",
                           env_manager="local", output_path=str(tmp_path / "served.json"))
     served = json.loads((tmp_path / "served.json").read_text())["predictions"]
@@ -110,6 +116,8 @@ def test_teacher_student_evaluate_and_oracle_stages(smoke_world, tmp_path, store
     teacher_example = mlflow.models.Model.load(
         f"models:/dualcross-{SHIFT}-lidar_teacher_on_target/latest").load_input_example()
     assert "depth_gt" in teacher_example and teacher_model.predict(teacher_example).shape[:2] == (1, 3)
+    with pytest.raises(mlflow.exceptions.MlflowException, match="depth_gt"):   # the signature names it
+        teacher_model.predict(example)
     with pytest.raises(ValueError, match="depth_gt"):
         teacher_model.get_raw_model()(**{k: torch.as_tensor(v) for k, v in example.items()})
 
