@@ -59,10 +59,14 @@ def inputs_of(network_role: str) -> tuple[str, ...]:
     return {"lidar_teacher": ("depth_gt",), "input_fusion": ("lidar_paint",)}.get(network_role, ())
 
 
+def input_names(needs: tuple[str, ...]) -> tuple[str, ...]:
+    """The named inputs of a BevSegmenter whose network needs ``needs`` (:func:`inputs_of`)."""
+    return ("images", "intrinsics", "ego_T_cam", "post_rot", "post_tran", *needs)
+
+
 def example_inputs(batch: Batch, needs: tuple[str, ...]) -> dict[str, np.ndarray]:
     """The first sample of ``batch`` as the named float32 arrays BevSegmenter takes."""
-    names = ("images", "intrinsics", "ego_T_cam", "post_rot", "post_tran", *needs)
-    return {name: getattr(batch, name)[:1].detach().float().cpu().numpy() for name in names}
+    return {name: getattr(batch, name)[:1].detach().float().cpu().numpy() for name in input_names(needs)}
 
 
 NETWORK_FILE = "network.pt"          # the pickled BevSegmenter in the logged model's data folder
@@ -81,14 +85,11 @@ class PyfuncBevSegmenter:
         """``data``: {input name: array} as the model's signature names them (MLflow has checked
         names, dtypes and shapes against it) -> BEV logits (B, K, X, Y) float32."""
         if not isinstance(data, dict):
-            raise TypeError(f"predict takes a dict of named arrays ({', '.join(self.inputs())}), "
+            raise TypeError(f"predict takes a dict of named arrays ({', '.join(input_names(self.module.needs))}), "
                             f"got {type(data).__name__}")
         with torch.inference_mode():
             logits = self.module(**{k: torch.as_tensor(np.asarray(v, dtype=np.float32)) for k, v in data.items()})
         return logits.float().numpy()
-
-    def inputs(self) -> tuple[str, ...]:
-        return ("images", "intrinsics", "ego_T_cam", "post_rot", "post_tran", *self.module.needs)
 
 
 def save_network(module: BevSegmenter, folder: Path) -> Path:
