@@ -45,6 +45,7 @@ stages:
       - stages/params.py
       - dualcross/config.py
       - dualcross/model/spec.py
+      - dualcross/detection/classes.py
       - dualcross/stage_params.py
       - dualcross/train/methods.py
       - dualcross/data/splits.py
@@ -73,6 +74,8 @@ stages:
       - dualcross/workers.py
       - dualcross/geometry.py
       - dualcross/data/sources.py
+      - dualcross/data/devkit.py
+      - dualcross/data/splits.py      # SceneInfo, imported by dualcross/data/devkit.py
     outs:
       - data/world
 
@@ -85,6 +88,9 @@ stages:
       - dualcross/data/splits.py
       - dualcross/data/devkit.py
       - dualcross/data/sources.py
+      - dualcross/world               # WORLD_SPLIT from dualcross/world/generate.py, and what it imports
+      - dualcross/workers.py
+      - dualcross/geometry.py
       - data/world
     outs:
       - data/splits
@@ -101,7 +107,9 @@ stages:
       - dualcross/data/labels.py
       - dualcross/data/devkit.py
       - dualcross/data/sources.py
+      - dualcross/data/splits.py      # SceneInfo, imported by dualcross/data/devkit.py
       - dualcross/geometry.py
+      - dualcross/world               # via dualcross/data/sources.py (dualcross.world.generate)
       - data/world
       - data/splits
     outs:
@@ -123,7 +131,9 @@ stages:
         - dualcross/data/labels.py
         - dualcross/data/devkit.py
         - dualcross/data/sources.py
+        - dualcross/data/splits.py
         - dualcross/geometry.py
+        - dualcross/world
         - data/world
         - data/splits
       outs:
@@ -142,6 +152,8 @@ stages:
         - dualcross/workers.py
         - dualcross/geometry.py
         - dualcross/data/sources.py
+        - dualcross/data/devkit.py
+        - dualcross/data/splits.py
       outs:
         - ${item.out}
 
@@ -161,7 +173,9 @@ stages:
         - dualcross/data/labels.py
         - dualcross/data/devkit.py
         - dualcross/data/sources.py
+        - dualcross/data/splits.py
         - dualcross/geometry.py
+        - dualcross/world
         - ${item.world}
         - data/splits
       outs:
@@ -173,7 +187,10 @@ stages:
       - data/params/sheets.json
       - stages/sheets.py
       - dualcross/config.py
-      - dualcross/data/worldstats.py
+      - dualcross/data                # worldstats, and the cache and devkit readers
+      - dualcross/world
+      - dualcross/workers.py
+      - dualcross/geometry.py
       - dualcross/viz.py
       - data/world
       - data/cache
@@ -194,6 +211,9 @@ stages:
       - dualcross/stage_params.py
       - dualcross/report
       - dualcross/tables.py           # the run list's stages and files (the "not run yet" commands)
+      - dualcross/train/methods.py    # what dualcross.tables builds the run list from
+      - dualcross/tracking.py         # the MLflow address it prints
+      - dualcross/data/splits.py      # the shift registry, through dualcross/tracking.py
       - metrics/eval
       - plots/student
       - data/eval

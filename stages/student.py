@@ -17,7 +17,7 @@ import argparse
 from pathlib import Path
 
 from dualcross.config import load
-from stages import add_run_arguments
+from stages.common import add_run_arguments
 from dualcross.train.methods import METHODS, get_method
 from dualcross.train.loop import DivergenceError
 from dualcross.train.run import execute, read_objective

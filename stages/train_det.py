@@ -18,7 +18,7 @@ from dualcross.tables import PROFILE_ENCODER
 from dualcross.train.loop import DivergenceError
 from dualcross.train.methods import METHODS, get_method
 from dualcross.train.run import execute, read_objective
-from stages import add_run_arguments
+from stages.common import add_run_arguments
 
 TRAINABLE = sorted(name for name, m in METHODS.items() if m.kind != "evaluate_only")
 ENCODERS = typing.get_args(typing.get_type_hints(ModelConfig)["encoder"])

@@ -40,7 +40,7 @@ stages:
         - data/params/train_det.json
         - ${item.objective}
         - stages/train_det.py
-        - stages/__init__.py
+        - stages/common.py
         - stages/launch.py
         - dualcross/distributed.py
         - dualcross/stage_params.py
@@ -80,6 +80,7 @@ stages:
         - dualcross/runtime.py
         - dualcross/evaluate.py
         - dualcross/train
+        - dualcross/losses.py       # imported by dualcross/train (the objective)
         - dualcross/tracking.py
         - dualcross/model
         - dualcross/detection

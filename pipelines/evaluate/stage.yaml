@@ -27,6 +27,7 @@ stages:
         - dualcross/runtime.py
         - dualcross/evaluate.py
         - dualcross/train
+        - dualcross/losses.py       # imported by dualcross/train (the objective)
         - dualcross/tracking.py
         - dualcross/model
         - dualcross/data

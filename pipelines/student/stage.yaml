@@ -21,7 +21,7 @@ stages:
         - data/params/student.json
         - data/params/objective/${item.method}.json
         - stages/student.py
-        - stages/__init__.py
+        - stages/common.py
         - stages/launch.py
         - dualcross/distributed.py
         - dualcross/stage_params.py

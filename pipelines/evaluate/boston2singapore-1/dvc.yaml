@@ -108,6 +108,7 @@ stages:
       - dualcross/runtime.py
       - dualcross/evaluate.py
       - dualcross/train
+      - dualcross/losses.py
       - dualcross/tracking.py
       - dualcross/model
       - dualcross/data

@@ -21,7 +21,7 @@ stages:
       deps:
       - data/params/teacher.json
       - stages/teacher.py
-      - stages/__init__.py
+      - stages/common.py
       - stages/launch.py
       - dualcross/distributed.py
       - dualcross/stage_params.py
