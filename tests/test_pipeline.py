@@ -18,6 +18,45 @@ from tests.conftest import REPO
 SHIFTS = ["day2night", "nuscenes2lyft"]
 METHODS = ["lss", "dualcross", "lidar_teacher_on_target"]
 SEEDS = [0, 1]
+AUDIT = Path(".dvc/tmp/depaudit")       # what each stage read (tests/depaudit), inside DVC's ignored tmp
+
+
+def _allowed():
+    """What the audit lets a stage of this pipeline read, write or leave unread, and why
+    (tests/depaudit/check.py)."""
+    from dualcross.train.methods import METHODS as REGISTRY
+    from tests.depaudit.check import Allow
+    pointers = [m for m, spec in REGISTRY.items() if spec.kind == "evaluate_only"]
+    return Allow(
+        reads={
+            "params.yaml": "a stage loads the whole file (validated, profile resolved) but depends on its "
+                           "data/params/<kind>.json, which the params stage writes from it with exactly "
+                           "the values that kind reads (dualcross.stage_params; tests/test_stage_params.py)",
+            "params|pipelines/*/*/dvc.yaml": "the params stage refuses generated files that are stale against "
+                                             "their templates and the run list, which it depends on",
+            "params|pipelines/*": "the same check lists the generated folders",
+            **{f"*evaluate@*-{m}-*|data/teacher/*/checkpoint.pt":
+               "an evaluate-only run's run.json (a dependency) carries the checkpoint's sha256, and its "
+               "pointer stage depends on the teacher run" for m in pointers},
+        },
+        writes={
+            "data/*/*.mlflow.json": "the MLflow run a resumed training continues (dualcross.tracking): "
+                                    "tracking only, beside the run folder, which DVC removes before a re-run",
+            "*.tmp": "an atomic write's temporary file (dualcross.train.run.write_json), renamed onto the output",
+        },
+        unread={
+            "data/params/*.json": "stands for the values of params.yaml the stage reads (see reads)",
+            "data/params/objective/*.json": "the same, for a student's loss weights",
+            "report|runs.yaml": "the run list as a file: the report computes the same list from its params and "
+                                "dualcross/tables.py; this dependency re-runs it when `tables sync` rewrites it",
+            **{f"*student@*-{m}-*|*": "an evaluate-only method's student stage only writes a pointer at its "
+                                      "teacher run; it keeps the student template's dependencies" for m in pointers},
+        },
+        validation=("dualcross/tables.py", "dualcross/train/methods.py", "dualcross/data/splits.py",
+                    "dualcross/detection/classes.py", "dualcross/model/spec.py"),
+        edges={("dualcross/train/run.py", "dualcross/tables.py"):
+               "only to name the teacher stage to re-run in the error of a mismatched teacher (_retrain)"},
+    )
 
 
 def _copy_repo(dst: Path):
@@ -50,7 +89,13 @@ def pipeline(tmp_path_factory):
     for cmd in (["git", "init", "-q"], ["git", "add", "-A"],
                 ["git", "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "smoke"]):
         _run(cmd, root, env)
-    log = _run([sys.executable, "-m", "dualcross.runner", "-j", "2"], root, env)
+    # every stage's processes record what they read, write and import (tests/depaudit), for
+    # test_every_stage_reads_and_writes_exactly_what_it_declares; the later tests run unrecorded
+    audit = root / AUDIT
+    audit.mkdir(parents=True)
+    recorded = {**env, "DUALCROSS_DEP_AUDIT": str(audit),
+                "PYTHONPATH": os.pathsep.join(filter(None, [str(root / "tests" / "depaudit"), env.get("PYTHONPATH")]))}
+    log = _run([sys.executable, "-m", "dualcross.runner", "-j", "2"], root, recorded)
     yield root, env, log
     shutil.rmtree(root, ignore_errors=True)     # 0.7 GB of checkpoints, cache and runs: free it for the next module
 
@@ -60,6 +105,17 @@ def test_every_stage_ran(pipeline):
     for stage in ("params", "world", "split", "depth_gt", "teacher@day2night-lidar_teacher-0",
                   "student@day2night-dualcross-1", "evaluate@nuscenes2lyft-lidar_teacher_on_target-0", "report"):
         assert f"runner: {stage} done" in log, log[-3000:]
+
+
+def test_every_stage_reads_and_writes_exactly_what_it_declares(pipeline):
+    """A stage that reads a file it does not depend on goes stale when that file changes; one that
+    depends on a file it never reads re-runs for nothing (tests/depaudit/check.py)."""
+    from tests.depaudit.check import declared, problems, records
+    root, _, _ = pipeline
+    seen = records(root / AUDIT)
+    assert set(seen) == set(declared(root)), "stages run but not recorded, or recorded but not declared"
+    found = problems(root, root / AUDIT, _allowed())
+    assert not found, "\n".join(found)
 
 
 def test_results_have_every_shift_and_method(pipeline):
