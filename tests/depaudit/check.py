@@ -32,6 +32,8 @@ from pathlib import Path
 
 import yaml
 
+from dualcross.runner import LOCK_GLOBS
+
 IGNORED = (".git", ".dvc", "mlruns", "tests/depaudit")
 IGNORED_NAMES = ("__pycache__",)
 CONFIG = "dualcross/config.py"
@@ -91,9 +93,7 @@ def declared(root: Path) -> dict[str, Declared]:
     """{DVC stage address (as DVC_STAGE gives it): its lock entry's deps, params files, outs}."""
     root = Path(root)
     out: dict[str, Declared] = {}
-    for lock in sorted([root / "dvc.lock", *root.glob("pipelines/**/dvc.lock")]):
-        if not lock.is_file():
-            continue
+    for lock in sorted(lock for pattern in LOCK_GLOBS for lock in root.glob(pattern)):
         folder = lock.parent.relative_to(root).as_posix()
         for name, entry in (yaml.safe_load(lock.read_text()) or {}).get("stages", {}).items():
             address = name if folder == "." else f"{folder}/dvc.yaml:{name}"
@@ -193,7 +193,7 @@ def problems(root: Path, folder: Path, allow: Allow | None = None) -> list[str]:
                 found.append(f"{address}: imports {path}, which is not one of its dependencies")
         touched = seen.read | seen.written | seen.modules
         for dep in dict.fromkeys(decl.deps):
-            if not (any(p == dep or p.startswith(dep.rstrip("/") + "/") for p in touched)
+            if not (any(_under(p, [dep]) for p in touched)
                     or Allow.matches(allow.unread, address, dep)):
                 found.append(f"{address}: depends on {dep} but never reads it")
     return found

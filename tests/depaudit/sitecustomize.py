@@ -1,4 +1,4 @@
-"""What a DVC stage's processes read, for tests/test_stage_deps.py.
+"""What a DVC stage's processes read, for the dependency audit (check.py, tests/test_pipeline.py).
 
 Put this folder first on PYTHONPATH and set DUALCROSS_DEP_AUDIT to a folder: every Python
 process that DVC starts for a stage (DVC sets DVC_STAGE and DVC_ROOT in the environment of a
